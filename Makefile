@@ -1,0 +1,37 @@
+# Two commands from a fresh clone: `make demo` and `make test`.
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+OUT     ?= results/paper
+
+.PHONY: demo test install bench reference clean help
+
+help:
+	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
+	@echo "make test   - set up $(VENV), run the whole test suite"
+	@echo "make bench  - throughput benchmark (bench/throughput.py)"
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+
+# CPU torch first: without it pip resolves stable-baselines3 to a CUDA build of several GB.
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python -m baselines.reproduce_paper --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 tests
+
+bench: $(STAMP)
+	$(BIN)/python bench/throughput.py
+
+clean:
+	rm -rf $(VENV) results .pytest_cache
