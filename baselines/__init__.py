@@ -1,0 +1,16 @@
+"""Baseline agents for formation_env, acting through the same interface as learned policies.
+
+* :class:`APFPDPolicy` - the paper's policy: APF artificial-point search feeding the PD cascade.
+* :class:`PDPolicy` - formation tracking without avoidance (the paper's Figs. 8 and 9).
+* :class:`RandomPolicy` - uniform random actions.
+
+Each maps observations to actions: ``policy(obs_dict) -> action_dict`` for a PettingZoo env, or
+``policy.act(obs_array)`` for any batch ``(..., D) -> (..., A)``.
+"""
+
+from baselines.apf_pd import APFPDPolicy
+from baselines.common import Policy, make_policy
+from baselines.pd import PDPolicy
+from baselines.random_policy import RandomPolicy
+
+__all__ = ["APFPDPolicy", "PDPolicy", "Policy", "RandomPolicy", "make_policy"]

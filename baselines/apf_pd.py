@@ -1,0 +1,37 @@
+"""The paper's policy: the APF artificial-point search (eqs. 17-20) feeding the PD cascade."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from baselines.common import SetpointPolicy
+from formation_env.apf import APFParams, select_setpoint
+
+
+class APFPDPolicy(SetpointPolicy):
+    """Flies straight for the slot target until a sensed repulsor raises the potential, then
+    steps to the best artificial point (:func:`formation_env.apf.select_setpoint`).
+
+    Repulsors are what the observation holds: the neighbours (contact radius two quadrotor radii)
+    and the obstacles (their radius plus the quadrotor's). Altitude is held at the slot's.
+    """
+
+    name = "apf"
+
+    def __init__(self, env_or_config: Any, params: APFParams | None = None, lead: bool = True):
+        super().__init__(env_or_config, lead=lead)
+        self.params = self.config.apf if params is None else params
+
+    def setpoint(self, obs: NDArray) -> NDArray[np.float64]:
+        rq = self.config.quad_radius
+        nb = self.layout.neighbors(obs).astype(np.float64)
+        ob = self.layout.obstacles(obs).astype(np.float64)
+        rep = np.concatenate([nb[..., 0:2], ob[..., 0:2]], axis=-2)
+        radii = np.concatenate([np.full(nb.shape[:-1], 2 * rq), ob[..., 2] + rq], axis=-1)
+        mask = np.concatenate([nb[..., 6], ob[..., 3]], axis=-1) > 0.5
+        target = self.target(obs)
+        sp_xy, _ = select_setpoint(target[..., :2], rep, radii, mask, self.params)
+        return np.concatenate([sp_xy, target[..., 2:3]], axis=-1)

@@ -1,0 +1,35 @@
+"""formation_env: a virtual-leader formation of quadrotors with APF collision avoidance.
+
+Entry points:
+
+* :func:`parallel_env` - PettingZoo ParallelEnv (the default scenario is ``paper_obstacle``).
+* :func:`env` - the same as a PettingZoo AEC env, through PettingZoo's conversion.
+* :func:`raw_env` - the ParallelEnv class itself.
+* :func:`scenario_names` - every named scenario.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from formation_env.config import FormationConfig, make_config
+from formation_env.env import FormationParallelEnv
+from formation_env.scenarios import scenario_names
+
+__version__ = "0.1.0"
+__all__ = ["FormationConfig", "FormationParallelEnv", "env", "make_config", "parallel_env", "raw_env",
+           "scenario_names"]
+
+raw_env = FormationParallelEnv
+
+
+def parallel_env(scenario: str | None = None, **config: Any) -> FormationParallelEnv:
+    """A PettingZoo ParallelEnv of ``scenario`` (default ``"paper_obstacle"``) with ``config`` overrides."""
+    return FormationParallelEnv(scenario, **config)
+
+
+def env(scenario: str | None = None, **config: Any):
+    """The same environment as a PettingZoo AEC env (``parallel_to_aec`` with order enforcing)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(FormationParallelEnv(scenario, **config))

@@ -1,0 +1,241 @@
+"""The PettingZoo ParallelEnv: a batch of one of :class:`formation_env.core.FormationCore`."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from formation_env.config import FormationConfig, make_config, to_dict
+from formation_env.core import FormationCore
+from formation_env.render import HumanViewer, draw_frame, path_samples
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
+    """One agent's action as a float array of shape (dim,); raises on a wrong shape or non-finite values."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"action for {agent} must be a numeric array of shape ({dim},), got {action!r}") from None
+    if a.shape != (dim,):
+        raise ValueError(f"action for {agent} must have shape ({dim},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action for {agent} contains NaN or infinite values: {a.tolist()}")
+    return a
+
+
+class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.float32]]):
+    """Quadrotors in a virtual-leader formation, with cylindrical obstacles (PettingZoo Parallel API).
+
+    ``N`` quadrotors (agents ``quad_0 .. quad_{N-1}``) follow slots at fixed offsets from a
+    virtual leader that flies a predefined path, avoiding obstacles and one another. The physics
+    is the paper's near-hover model (eqs. 1-6) integrated by RK4 at ``sim_dt`` (0.02 s); an agent
+    acts every ``ctrl_dt`` (0.1 s for setpoints, 0.02 s for raw thrust and torques).
+
+    ## Action Space
+
+    ``Box(-1, 1, (A,), float32)`` per agent; values outside are clipped to [-1, 1].
+
+    * ``action_type="position"`` (default), ``A = 3``: a position setpoint relative to the
+      agent's current position, ``a * (position_range_xy, position_range_xy, position_range_z)``
+      (2 m, 2 m, 1 m by default), earth frame, held for one agent step and flown by the PD
+      cascade (eqs. 7-16, corrected) evaluated at every RK4 stage; yaw is held at 0.
+    * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
+      thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
+      the agent step.
+
+    ## Observation Space
+
+    ``Box(low, high, (D,), float32)`` per agent, ``D = 16 + 7 K + 4 M`` (``K`` neighbour slots,
+    default ``min(N-1, 6)``; ``M`` obstacle slots, default 4). Earth frame, relative to the agent:
+
+    | index | quantity | frame | unit |
+    |---|---|---|---|
+    | 0-2 | slot error: slot target minus own position | earth | m |
+    | 3-5 | own velocity | earth | m/s |
+    | 6-8 | slot velocity (the virtual leader's) | earth | m/s |
+    | 9-11 | roll, pitch, yaw | Euler ZYX | rad |
+    | 12-14 | roll, pitch, yaw rates | Euler | rad/s |
+    | 15 | altitude | earth | m |
+    | 16+7k .. +2 | neighbour k: position minus own | earth | m |
+    | 16+7k+3 .. +5 | neighbour k: velocity minus own | earth | m/s |
+    | 16+7k+6 | neighbour k present (1) or empty (0) | - | - |
+    | 16+7K+4j .. +1 | obstacle j: centre minus own position (x, y) | earth | m |
+    | 16+7K+4j+2 | obstacle j: radius | - | m |
+    | 16+7K+4j+3 | obstacle j present (1) or empty (0) | - | - |
+
+    Neighbours: other live quadrotors with centres within ``sensing_radius`` (2 m), nearest first.
+    Obstacles: those whose surface lies within ``sensing_radius``, nearest first. Empty slots are
+    zeros. Values are clipped to the space's bounds. :class:`formation_env.observations.ObservationLayout`
+    (``env.layout``) slices them by name.
+
+    ## Rewards
+
+    The sum of named terms, each in ``info[agent]["reward_terms"]``: ``formation``
+    (``exp(-slot error / 1 m)``), ``collision`` (-10 once), ``crash`` (-10 once: ground, flip or
+    out of bounds), ``effort`` (-0.01 mean squared action), ``proximity`` (-0.2 as the clearance
+    to the nearest surface falls below 0.5 m). Weights: ``reward=dict(...)``.
+
+    ## Starting State
+
+    Level hover at ``altitude`` (1 m), at rest, abreast 1.5 m behind the formation (``start="line"``)
+    or on the slots (``start="slots"``), each perturbed uniformly by up to ``start_noise`` (0.1 m)
+    in x and y from the generator seeded by ``reset(seed=...)``.
+
+    ## Episode End
+
+    An agent is *terminated* when it hits an obstacle or another quadrotor (surfaces touch; obstacle
+    contact is tested at every physics step, agent contact at the end of each agent step), hits the
+    ground or flips past 90 degrees, or leaves ``bounds``; it then leaves ``env.agents``, stays where it
+    ended and is no longer sensed by the others. All agents are *truncated* after
+    ``episode_seconds`` (35 s in the paper's scenarios).
+
+    ## Info
+
+    ``info[agent]``: ``reward_terms``, ``slot_error`` (m), ``clearance`` (m, to the nearest obstacle
+    or quadrotor surface), ``obstacle_collision``, ``agent_collision``, ``crashed``,
+    ``out_of_bounds``; at the end of the episode also ``episode`` (success, collisions, formation
+    RMSE, final formation error, minimum clearance, time to goal, return, length).
+
+    ## Arguments
+
+    ``scenario`` (default ``"paper_obstacle"``; see ``formation_env.scenario_names()``), then any
+    field of :class:`formation_env.config.FormationConfig` as a keyword: ``num_agents``,
+    ``formation``, ``leader_path``, ``obstacles=[(x, y, r), ...]``, ``sensing_radius``,
+    ``action_type``, ``sim_dt``, ``ctrl_dt``, ``episode_seconds``, ``reward``, ... Unknown keys raise.
+    ``render_mode``: ``"rgb_array"`` (a top-down frame) or ``"human"`` (a matplotlib window).
+
+    ``step(actions)`` needs an action for every agent in ``env.agents``; an unknown agent name, a
+    missing agent, a wrong shape or a NaN/inf value raises; actions for agents whose episode has
+    already ended are ignored.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "name": "formation_v0", "is_parallelizable": True,
+                "render_fps": 10}
+
+    def __init__(self, scenario: str | None = None, render_mode: str | None = None, **overrides: Any):
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
+        self.config: FormationConfig = make_config(scenario, **overrides)
+        self.render_mode = render_mode
+        self.core = FormationCore(self.config, num_envs=1)
+        self.layout = self.core.layout
+        n = self.config.num_agents
+        self.possible_agents = [f"quad_{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        low, high = self.layout.bounds()
+        self._observation_spaces = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32)
+                               for a in self.possible_agents}
+        self.state_space = spaces.Box(-1e4, 1e4, (self.core.state_dim,), dtype=np.float32)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
+        self._trail: list[NDArray] = []
+        self._viewer: HumanViewer | None = None
+        self._path_xy = path_samples(self.core.path, self.config.episode_seconds)
+
+    # ------------------------------------------------------------------ spaces
+    def _check_agent(self, agent: str) -> int:
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise KeyError(f"unknown agent {agent!r}; agents are {self.possible_agents}") from None
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_spaces[self.possible_agents[self._check_agent(agent)]]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_spaces[self.possible_agents[self._check_agent(agent)]]
+
+    # ------------------------------------------------------------------- reset
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode. ``seed`` seeds the start perturbation; ``options`` is not used."""
+        obs = self.core.reset(seeds=[seed])[0]
+        self.agents = self.possible_agents[:]
+        self._trail = [self.core.state[0, :, 0:3].copy()]
+        if self.render_mode == "human":
+            self.render()
+        return ({a: obs[i] for i, a in enumerate(self.agents)},
+                {a: {} for a in self.agents})
+
+    # -------------------------------------------------------------------- step
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("the episode is over (no agent left): call reset() before step()")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        for a in actions:
+            self._check_agent(a)
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent(s) {missing}; every agent in env.agents needs one")
+        dim = self.core.action_dim
+        batch = np.zeros((1, self.num_agents_total, dim))
+        for a in self.agents:  # actions for agents whose episode has ended are ignored
+            batch[0, self._index[a]] = check_action(a, actions[a], dim)
+        r = self.core.step(batch)
+        acting = self.agents
+        obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
+        episode = self.core.episode_metrics(0) if r.done[0] else None
+        for a in acting:
+            i = self._index[a]
+            obs[a] = r.obs[0, i]
+            rew[a] = float(r.reward[0, i])
+            term[a] = bool(r.terminated[0, i])
+            trunc[a] = bool(r.truncated[0]) and not term[a]
+            info = {
+                "reward_terms": {k: float(v[0, i]) for k, v in r.terms.items()},
+                "slot_error": float(r.slot_error[0, i]),
+                "clearance": float(r.clearance[0, i]),
+                "obstacle_collision": bool(r.obstacle_collision[0, i]),
+                "agent_collision": bool(r.agent_collision[0, i]),
+                "crashed": bool(r.crashed[0, i]),
+                "out_of_bounds": bool(r.out_of_bounds[0, i]),
+            }
+            if episode is not None:
+                info["episode"] = episode
+            infos[a] = info
+        self.agents = [a for a in acting if not (term[a] or trunc[a])]
+        self._trail.append(self.core.state[0, :, 0:3].copy())
+        if self.render_mode == "human":
+            self.render()
+        return obs, rew, term, trunc, infos
+
+    @property
+    def num_agents_total(self) -> int:
+        return len(self.possible_agents)
+
+    # ------------------------------------------------------------ the rest
+    def state(self) -> NDArray[np.float32]:
+        """Global state for centralised critics (see ``FormationCore.global_state``)."""
+        return self.core.global_state()[0]
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        core = self.core
+        slots, _ = core.slots()
+        frame = draw_frame(self.config.bounds.as_array(), core.state[0, :, 0:3], core.alive[0], slots[0],
+                           core.obstacles[0], core.obstacle_mask[0], self.config.quad_radius, self._path_xy,
+                           np.asarray(self._trail) if self._trail else None)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def config_dict(self) -> dict[str, Any]:
+        """The full configuration as a JSON-friendly dict."""
+        return to_dict(self.config)

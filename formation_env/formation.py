@@ -1,0 +1,174 @@
+"""Virtual-leader paths and formation shapes (the paper's section on leader-follower control).
+
+Follower ``i`` aims at ``T_i = L(t) + f_i``: the virtual leader's position on a predefined path
+plus a fixed offset (earth frame, as in the paper). Paths are evaluated for arrays of times, so
+a batch of environments, each at its own time, costs one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FORMATIONS = ("triangle", "line", "column", "v", "diamond", "circle", "grid")
+
+
+@runtime_checkable
+class LeaderPath(Protocol):
+    """A virtual-leader path in the horizontal plane."""
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Leader position (..., 2) in m at times ``t`` (...) in s."""
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Leader velocity (..., 2) in m/s."""
+
+    @property
+    def duration(self) -> float:
+        """Time (s) at which the leader reaches its destination (inf for a closed path)."""
+
+
+@dataclass(frozen=True)
+class Polyline:
+    """Constant-speed flight along straight segments through ``points``, stopping at the last.
+
+    Two points make the paper's straight line; more make a waypoint path.
+    """
+
+    points: tuple[tuple[float, float], ...]
+    speed: float = 0.5  # m/s
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+            raise ValueError(f"Polyline needs at least two (x, y) points, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("Polyline points must be finite")
+        if not (np.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"Polyline speed must be positive, got {self.speed!r}")
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if np.any(seg <= 0):
+            raise ValueError("Polyline points must be distinct from their neighbours")
+        object.__setattr__(self, "points", tuple(map(tuple, pts.tolist())))
+        object.__setattr__(self, "_pts", pts)
+        object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(seg)]))
+
+    @property
+    def length(self) -> float:
+        return float(self._cum[-1])
+
+    @property
+    def duration(self) -> float:
+        return self.length / self.speed
+
+    def _segment(self, t: ArrayLike):
+        s = np.clip(np.asarray(t, dtype=np.float64) * self.speed, 0.0, self.length)
+        k = np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._cum) - 2)
+        return s, k
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        s, k = self._segment(t)
+        a, b = self._pts[k], self._pts[k + 1]
+        frac = ((s - self._cum[k]) / (self._cum[k + 1] - self._cum[k]))[..., None]
+        return a + frac * (b - a)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        tt = np.asarray(t, dtype=np.float64)
+        _, k = self._segment(tt)
+        d = self._pts[k + 1] - self._pts[k]
+        v = d / np.linalg.norm(d, axis=-1, keepdims=True) * self.speed
+        moving = (tt * self.speed < self.length)[..., None]
+        return np.where(moving, v, 0.0)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Constant-speed flight around a circle, counter-clockwise from ``start_angle``; never ends."""
+
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 4.0  # m
+    speed: float = 0.5  # m/s
+    start_angle: float = -np.pi / 2  # rad
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"Circle radius must be positive, got {self.radius!r}")
+        if not (np.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"Circle speed must be positive, got {self.speed!r}")
+        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+
+    @property
+    def duration(self) -> float:
+        return float("inf")
+
+    def _angle(self, t):
+        return self.start_angle + np.asarray(t, dtype=np.float64) * self.speed / self.radius
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        a = self._angle(t)
+        return np.stack([self.center[0] + self.radius * np.cos(a), self.center[1] + self.radius * np.sin(a)], -1)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        a = self._angle(t)
+        return self.speed * np.stack([-np.sin(a), np.cos(a)], -1)
+
+
+def make_path(spec: "LeaderPath | str | Sequence[Sequence[float]]", speed: float | None = None) -> LeaderPath:
+    """A path from a LeaderPath, a preset name (``"line"``, ``"circle"``) or a list of waypoints."""
+    if isinstance(spec, LeaderPath):
+        return spec
+    kw = {} if speed is None else {"speed": speed}
+    if isinstance(spec, str):
+        presets = {"line": lambda: Polyline(((0.0, 0.0), (12.0, 0.0)), **kw),
+                   "circle": lambda: Circle(**kw),
+                   "zigzag": lambda: Polyline(((0.0, 0.0), (4.0, 2.0), (8.0, -2.0), (12.0, 0.0)), **kw)}
+        if spec not in presets:
+            raise ValueError(f"unknown leader_path {spec!r}; valid names: {sorted(presets)}, "
+                             "or a list of (x, y) waypoints, or a LeaderPath object")
+        return presets[spec]()
+    return Polyline(tuple(map(tuple, np.asarray(spec, dtype=np.float64).tolist())), **kw)
+
+
+def formation_offsets(shape: "str | ArrayLike", n: int, spacing: float = 1.5) -> NDArray[np.float64]:
+    """Slot offsets (n, 2) in m from the virtual leader, earth frame; the leader flies toward +x.
+
+    ``shape`` is one of :data:`FORMATIONS` or an explicit (n, 2) array. Named shapes keep
+    ``spacing`` (m) between neighbouring slots and are centred on the leader.
+    """
+    if not isinstance(shape, str):
+        off = np.asarray(shape, dtype=np.float64)
+        if off.shape != (n, 2) or not np.all(np.isfinite(off)):
+            raise ValueError(f"formation offsets must be a finite ({n}, 2) array, got shape {off.shape}")
+        return off.copy()
+    if n < 1:
+        raise ValueError(f"num_agents must be at least 1, got {n}")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"formation spacing must be positive, got {spacing!r}")
+    i = np.arange(n, dtype=np.float64)
+    if shape == "triangle":
+        # Rows of 1, 2, 3, ... behind an apex: the paper's triangle for n = 3.
+        rows = np.floor((np.sqrt(8 * i + 1) - 1) / 2)
+        col = i - rows * (rows + 1) / 2
+        off = np.stack([-rows * spacing * np.sqrt(3) / 2, (col - rows / 2) * spacing], -1)
+    elif shape == "line":  # abreast, across the direction of flight
+        off = np.stack([np.zeros(n), (i - (n - 1) / 2) * spacing], -1)
+    elif shape == "column":  # in file, along the direction of flight
+        off = np.stack([-(i - (n - 1) / 2) * spacing, np.zeros(n)], -1)
+    elif shape == "v":
+        k = np.ceil(i / 2)
+        side = np.where(i % 2 == 1, 1.0, -1.0)
+        off = np.stack([-k * spacing * np.cos(np.pi / 6), side * k * spacing * np.sin(np.pi / 6)], -1)
+    elif shape in ("diamond", "circle"):
+        # A ring; for n = 4 the diamond (apex ahead). Neighbouring slots are `spacing` apart.
+        r = spacing / (2 * np.sin(np.pi / n)) if n > 1 else 0.0
+        a = 2 * np.pi * i / max(n, 1)
+        off = np.stack([r * np.cos(a), r * np.sin(a)], -1)
+    elif shape == "grid":
+        cols = int(np.ceil(np.sqrt(n)))
+        off = np.stack([-(i // cols) * spacing, (i % cols) * spacing], -1)
+    else:
+        raise ValueError(f"unknown formation {shape!r}; valid names: {list(FORMATIONS)}, or an (n, 2) array")
+    return off - off.mean(axis=0)

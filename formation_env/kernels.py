@@ -1,0 +1,137 @@
+"""The integrator: classical RK4 over eqs. 1-6, compiled with numba, one loop over agents.
+
+The physics is not written here: :func:`formation_env.dynamics.accelerations` (eqs. 1-6) and
+:func:`formation_env.control.pd_law` (eqs. 7-16) are compiled from their own source and called
+per agent. Each agent's update reads only its own row, so an agent's trajectory does not depend
+on the batch it sits in (the serial and the threaded loop give the same bits). No fast-math:
+results are reproducible and match the numpy evaluation of the same equations to rounding.
+
+Two modes of command, per call:
+
+* ``OPEN_LOOP``: ``cmd[:, :4]`` are ``u1..u4``, held over the call (zero-order hold).
+* ``CLOSED_LOOP``: ``cmd`` is a setpoint ``[x, y, z, vx, vy, vz, psi]`` (earth frame); the PD
+  cascade is evaluated at every RK4 stage, a continuous-time controller with the setpoint held.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import prange
+
+from formation_env.control import pd_law
+from formation_env.dynamics import accelerations
+
+OPEN_LOOP = 0
+CLOSED_LOOP = 1
+PARALLEL_THRESHOLD = 512  # agents per call from which the threaded loop pays for its start-up
+
+_acc = numba.njit(cache=True, inline="always")(accelerations)
+_pd = numba.njit(cache=True, inline="always")(pd_law)
+
+
+@numba.njit(cache=True, inline="always")
+def _rhs(s, mode, c, K, L, P):
+    if mode == CLOSED_LOOP:
+        u1, u2, u3, u4 = _pd(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
+                             c[0], c[1], c[2], c[3], c[4], c[5], c[6], K, L, P[0], P[4])
+    else:
+        u1, u2, u3, u4 = c[0], c[1], c[2], c[3]
+    a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, P[0], P[1], P[2], P[3], P[4])
+    return (s[3], s[4], s[5], a[0], a[1], a[2], s[9], s[10], s[11], a[3], a[4], a[5])
+
+
+@numba.njit(cache=True, inline="always")
+def _axpy(s, k, h):
+    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
+            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7],
+            s[8] + h * k[8], s[9] + h * k[9], s[10] + h * k[10], s[11] + h * k[11])
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4(s, mode, c, K, L, P, h):
+    k1 = _rhs(s, mode, c, K, L, P)
+    k2 = _rhs(_axpy(s, k1, 0.5 * h), mode, c, K, L, P)
+    k3 = _rhs(_axpy(s, k2, 0.5 * h), mode, c, K, L, P)
+    k4 = _rhs(_axpy(s, k3, h), mode, c, K, L, P)
+    w = h / 6.0
+    return (s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+            s[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+            s[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+            s[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+            s[9] + w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+            s[10] + w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+            s[11] + w * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
+
+
+def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+             P, K, L, dt, substeps, min_clearance, min_z):
+    """Advance every live agent by ``substeps`` RK4 steps of ``dt``, in place.
+
+    ``state`` (n, 12); ``cmd`` (n, 7); ``alive`` (n,); agent ``i`` lives in env
+    ``i // agents_per_env`` whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where
+    ``obstacle_mask[env]``. Writes the smallest horizontal surface clearance to any obstacle and the
+    lowest altitude seen at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
+    """
+    n = state.shape[0]
+    m_obs = obstacles.shape[1]
+    for i in prange(n):
+        if not alive[i]:
+            continue
+        env = i // agents_per_env
+        c = cmd[i]
+        s = (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5],
+             state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11])
+        clear = np.inf
+        low = np.inf
+        for _ in range(substeps):
+            s = _rk4(s, mode, c, K, L, P, dt)
+            for j in range(m_obs):
+                if obstacle_mask[env, j]:
+                    dx = s[0] - obstacles[env, j, 0]
+                    dy = s[1] - obstacles[env, j, 1]
+                    d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
+                    if d < clear:
+                        clear = d
+            if s[2] < low:
+                low = s[2]
+        for j in range(12):
+            state[i, j] = s[j]
+        min_clearance[i] = clear
+        min_z[i] = low
+
+
+_advance_serial = numba.njit(cache=True)(_advance)
+_advance_threaded = numba.njit(cache=True, parallel=True)(_advance)
+
+
+def advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+            P, K, L, dt, substeps):
+    """Dispatch to the serial or threaded loop; returns ``(min_clearance, min_z)``, each (n,)."""
+    n = state.shape[0]
+    min_clearance = np.full(n, np.inf)
+    min_z = np.full(n, np.inf)
+    fn = _advance_threaded if n >= PARALLEL_THRESHOLD else _advance_serial
+    fn(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+       P, K, L, dt, substeps, min_clearance, min_z)
+    return min_clearance, min_z
+
+
+_NO_OBSTACLES = np.zeros((1, 0, 3))
+_NO_MASK = np.zeros((1, 0), dtype=np.bool_)
+_NO_GAINS = np.zeros(12)
+_NO_LIMITS = np.ones(5)
+
+
+def rk4_open_loop(state, u, P, dt, substeps):
+    """RK4 of eqs. 1-6 with ``u`` (n, 4) held, in place on ``state`` (n, 12)."""
+    n = state.shape[0]
+    cmd = np.zeros((n, 7))
+    cmd[:, :4] = u
+    advance(state, cmd, OPEN_LOOP, np.ones(n, dtype=np.bool_), max(n, 1), _NO_OBSTACLES, _NO_MASK,
+            0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
