@@ -1,0 +1,82 @@
+"""Leader paths, formation shapes, world geometry."""
+
+import numpy as np
+import pytest
+
+from formation_env import formation as F
+from formation_env import world as W
+
+
+def test_polyline_path_line_and_waypoints():
+    line = F.Polyline(((0.0, 0.0), (12.0, 0.0)), speed=0.5)
+    assert line.duration == pytest.approx(24.0)
+    np.testing.assert_allclose(line.position([0.0, 10.0, 24.0, 99.0]), [[0, 0], [5, 0], [12, 0], [12, 0]])
+    np.testing.assert_allclose(line.velocity([0.0, 23.9, 24.0]), [[0.5, 0], [0.5, 0], [0, 0]])
+    wp = F.make_path([(0, 0), (3, 4), (3, 0)], speed=1.0)
+    assert wp.duration == pytest.approx(9.0)
+    np.testing.assert_allclose(wp.position([5.0, 7.0]), [[3, 4], [3, 2]])
+    np.testing.assert_allclose(np.linalg.norm(wp.velocity([1.0, 6.0]), axis=-1), [1.0, 1.0])
+
+
+def test_circle_path():
+    c = F.Circle(center=(1.0, 2.0), radius=2.0, speed=1.0, start_angle=0.0)
+    assert c.duration == np.inf
+    t = np.linspace(0, 10, 50)
+    np.testing.assert_allclose(np.linalg.norm(c.position(t) - [1, 2], axis=-1), 2.0)
+    np.testing.assert_allclose(np.linalg.norm(c.velocity(t), axis=-1), 1.0)
+    # velocity is the derivative of position
+    h = 1e-6
+    np.testing.assert_allclose((c.position(3.0 + h) - c.position(3.0 - h)) / (2 * h), c.velocity(3.0), atol=1e-6)
+
+
+def test_path_errors():
+    with pytest.raises(ValueError, match="valid names"):
+        F.make_path("spiral")
+    with pytest.raises(ValueError, match="two"):
+        F.Polyline(((0.0, 0.0),))
+    with pytest.raises(ValueError, match="speed"):
+        F.Polyline(((0.0, 0.0), (1.0, 0.0)), speed=0.0)
+
+
+@pytest.mark.parametrize("shape", F.FORMATIONS)
+@pytest.mark.parametrize("n", [3, 4, 6, 9])
+def test_shapes_are_centred_and_spaced(shape, n):
+    off = F.formation_offsets(shape, n, spacing=1.5)
+    assert off.shape == (n, 2)
+    np.testing.assert_allclose(off.mean(axis=0), 0.0, atol=1e-12)
+    d = np.linalg.norm(off[:, None] - off[None], axis=-1) + np.eye(n) * 1e9
+    assert d.min() == pytest.approx(1.5, rel=1e-9) or d.min() > 1.5
+
+
+def test_paper_triangle_is_equilateral_with_apex_ahead():
+    off = F.formation_offsets("triangle", 3, spacing=1.5)
+    d = np.linalg.norm(off[:, None] - off[None], axis=-1)
+    np.testing.assert_allclose(d[np.triu_indices(3, 1)], 1.5)
+    assert off[0, 0] > off[1, 0] and off[1, 0] == pytest.approx(off[2, 0])
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError, match="valid names"):
+        F.formation_offsets("star", 3)
+    with pytest.raises(ValueError, match=r"\(3, 2\)"):
+        F.formation_offsets(np.zeros((2, 2)), 3)
+
+
+def test_world_geometry():
+    xy = np.array([[[0.0, 0.0], [2.0, 0.0]]])
+    obs = np.array([[[1.0, 0.0, 0.3], [9.0, 9.0, 1.0]]])
+    mask = np.array([[True, False]])
+    c = W.obstacle_clearance(xy, obs, mask, 0.15)
+    np.testing.assert_allclose(c[..., 0], [[0.55, 0.55]])
+    assert np.all(np.isinf(c[..., 1]))
+    p = np.array([[[0, 0, 1.0], [0.2, 0, 1.0], [5, 5, 1.0]]])
+    d = W.pairwise_distance(p, np.array([[True, True, False]]))
+    assert d[0, 0, 1] == pytest.approx(0.2) and np.isinf(d[0, 0, 2]) and np.isinf(d[0, 1, 1])
+    s = np.zeros((3, 12))
+    s[:, 2] = [1.0, -0.01, 1.0]
+    s[2, 6] = 1.7
+    assert W.crashed(s, 0.0).tolist() == [False, True, True]
+    b = W.Bounds()
+    assert b.contains([0, 0, 1]) and not b.contains([0, 0, 5])
+    with pytest.raises(ValueError, match="Bounds.x"):
+        W.Bounds(x=(1.0, 0.0))
