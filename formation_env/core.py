@@ -21,7 +21,6 @@ from formation_env.config import FormationConfig
 from formation_env.observations import ObservationLayout, observe
 from formation_env.rewards import reward_terms, total
 from formation_env.world import crashed as crashed_test
-from formation_env.world import obstacle_clearance, pairwise_distance
 
 METRICS = (
     "success", "obstacle_collisions", "agents_collided", "inter_agent_collisions", "crashes",
@@ -156,8 +155,13 @@ class FormationCore:
         return self.observe()
 
     def observe(self) -> NDArray[np.float32]:
+        """Observations (B, N, D) of the current state, the live agents sensed."""
         slot_pos, slot_vel = self.slots()
-        return observe(self.layout, self.state, self.alive, slot_pos, slot_vel, self.obstacles, self.obstacle_mask)
+        return self._sense(self.alive, slot_pos, slot_vel)[0]
+
+    def _sense(self, sensed, slot_pos, slot_vel):
+        return observe(self.layout, self.state, sensed, slot_pos, slot_vel, self.obstacles, self.obstacle_mask,
+                       self.config.quad_radius)
 
     # -------------------------------------------------------------------- step
     def commands(self, actions: NDArray) -> NDArray[np.float64]:
@@ -195,17 +199,15 @@ class FormationCore:
 
         p = self.state[..., 0:3]
         slot_pos, slot_vel = self.slots()
-        slot_error = np.linalg.norm(slot_pos - p, axis=-1)
+        # One pass senses (the agents that flew in this step), and measures slot errors and distances.
+        obs, slot_error, nearest, touching = self._sense(active, slot_pos, slot_vel)
         obstacle_collision = active & (min_clear < 0.0)
-        dist = pairwise_distance(p, active)
-        touching = dist < 2.0 * c.quad_radius
-        agent_collision = active & touching.any(axis=-1)
+        agent_collision = active & (nearest < 2.0 * c.quad_radius)
         crash = active & (crashed_test(self.state, c.bounds.z[0]) | (min_z <= c.bounds.z[0]))
         inside = np.all((p >= self._bounds[:, 0]) & (p <= self._bounds[:, 1]), axis=-1)
         out = active & ~inside & ~crash
         terminated = obstacle_collision | agent_collision | crash | out
-        neighbor_clear = dist.min(axis=-1) - 2.0 * c.quad_radius if n > 1 else np.full((b, n), np.inf)
-        clearance = np.minimum(min_clear, neighbor_clear)
+        clearance = np.minimum(min_clear, nearest - 2.0 * c.quad_radius)
 
         terms = reward_terms(c.reward, active, slot_error, obstacle_collision | agent_collision, crash | out,
                              actions, clearance)
@@ -218,7 +220,7 @@ class FormationCore:
         live = self.alive
         self._acc["sq_err"] += np.sum(np.where(live, slot_error**2, 0.0), axis=1)
         self._acc["err_n"] += live.sum(axis=1)
-        self._acc["pairs"] += np.triu(touching & active[:, :, None] & active[:, None, :], 1).sum(axis=(1, 2))
+        self._acc["pairs"] += touching.sum(axis=1)
         self._acc["ret"] += reward.mean(axis=1)
         self._acc_agents["obstacle"] |= obstacle_collision
         self._acc_agents["agent"] |= agent_collision
@@ -230,7 +232,7 @@ class FormationCore:
         newly = np.isinf(self._goal_time) & formed & at_goal & live.all(axis=1)
         self._goal_time[newly] = self.time()[newly]
 
-        return StepResult(self.observe(), reward, terms, terminated, truncated, active, done, slot_error,
+        return StepResult(obs, reward, terms, terminated, truncated, active, done, slot_error,
                           clearance, obstacle_collision, agent_collision, crash, out)
 
     # ----------------------------------------------------------------- metrics

@@ -15,6 +15,8 @@ Two modes of command, per call:
 
 from __future__ import annotations
 
+import types
+
 import numba
 import numpy as np
 from numba import prange
@@ -69,6 +71,19 @@ def _rk4(s, mode, c, K, L, P, h):
             s[11] + w * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
 
 
+def _serial_and_threaded(fn):
+    """Two compilations of one source: a serial loop and a threaded one (``prange``).
+
+    Each gets its own name, so that numba's on-disk cache keeps them apart.
+    """
+    out = []
+    for suffix, parallel in (("serial", False), ("threaded", True)):
+        f = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_{suffix}", fn.__defaults__)
+        f.__qualname__ = f"{fn.__qualname__}_{suffix}"
+        out.append(numba.njit(cache=True, parallel=parallel)(f))
+    return tuple(out)
+
+
 def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
              P, K, L, dt, substeps, min_clearance, min_z):
     """Advance every live agent by ``substeps`` RK4 steps of ``dt``, in place.
@@ -106,8 +121,7 @@ def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, 
         min_z[i] = low
 
 
-_advance_serial = numba.njit(cache=True)(_advance)
-_advance_threaded = numba.njit(cache=True, parallel=True)(_advance)
+_advance_serial, _advance_threaded = _serial_and_threaded(_advance)
 
 
 def advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
@@ -135,3 +149,131 @@ def rk4_open_loop(state, u, P, dt, substeps):
     cmd[:, :4] = u
     advance(state, cmd, OPEN_LOOP, np.ones(n, dtype=np.bool_), max(n, 1), _NO_OBSTACLES, _NO_MASK,
             0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
+
+
+def _sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+           num_neighbors, num_obstacles, low, high, out, slot_error, neighbor_dist, touching, quad_radius,
+           nb_d, nb_j, ob_d, ob_j):
+    """Observation vectors (the layout of :mod:`formation_env.observations`) for every agent, in place.
+
+    ``state`` (n, 12) with agent ``i`` in env ``i // agents_per_env``; ``alive`` (n,) marks the
+    agents that are sensed; ``slot_pos``, ``slot_vel`` (n, 3); ``obstacles`` (B, M, 3) with
+    ``obstacle_mask`` (B, M). Writes ``out`` (n, D) float32, clipped to ``[low, high]``; and per agent
+    the slot error norm, the centre distance to the nearest other sensed agent (inf if none) and
+    the number of sensed agents of higher index whose surfaces touch (for pair counts).
+    ``nb_d, nb_j, ob_d, ob_j`` are scratch rows (n, max(k, 1)) for the nearest-k insertion.
+    """
+    n = state.shape[0]
+    m_obs = obstacles.shape[1]
+    k_nb = num_neighbors
+    k_ob = num_obstacles
+    base_nb = 16
+    base_ob = 16 + 7 * k_nb
+    contact = 2.0 * quad_radius
+    for i in prange(n):
+        env = i // agents_per_env
+        first = env * agents_per_env
+        o = out[i]
+        px, py, pz = state[i, 0], state[i, 1], state[i, 2]
+        ex = slot_pos[i, 0] - px
+        ey = slot_pos[i, 1] - py
+        ez = slot_pos[i, 2] - pz
+        slot_error[i] = np.sqrt(ex * ex + ey * ey + ez * ez)
+        own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], slot_vel[i, 0], slot_vel[i, 1], slot_vel[i, 2],
+               state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11], pz)
+        for c in range(16):
+            v = own[c]
+            o[c] = min(max(v, low[c]), high[c])
+        for c in range(base_nb, o.shape[0]):
+            o[c] = 0.0
+        # Neighbours: the k_nb nearest sensed agents within range, by insertion (ties: lower index first).
+        best_d = nb_d[i]
+        best_j = nb_j[i]
+        best_d[:] = np.inf
+        best_j[:] = -1
+        nearest = np.inf
+        touch = 0
+        for j in range(first, first + agents_per_env):
+            if j == i or not alive[j]:
+                continue
+            dx = state[j, 0] - px
+            dy = state[j, 1] - py
+            dz = state[j, 2] - pz
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < nearest:
+                nearest = d
+            if j > i and d < contact:
+                touch += 1
+            if k_nb == 0 or d > sensing_radius or d >= best_d[k_nb - 1]:
+                continue
+            q = k_nb - 1
+            while q > 0 and best_d[q - 1] > d:
+                best_d[q] = best_d[q - 1]
+                best_j[q] = best_j[q - 1]
+                q -= 1
+            best_d[q] = d
+            best_j[q] = j
+        neighbor_dist[i] = nearest
+        touching[i] = touch
+        for q in range(k_nb):
+            j = best_j[q]
+            if j < 0:
+                break
+            c0 = base_nb + 7 * q
+            for c in range(3):
+                v = state[j, c] - state[i, c]
+                o[c0 + c] = min(max(v, low[c0 + c]), high[c0 + c])
+                v = state[j, 3 + c] - state[i, 3 + c]
+                o[c0 + 3 + c] = min(max(v, low[c0 + 3 + c]), high[c0 + 3 + c])
+            o[c0 + 6] = 1.0
+        # Obstacles whose surface is within range, nearest surface first.
+        if k_ob > 0:
+            best_s = ob_d[i]
+            best_o = ob_j[i]
+            best_s[:] = np.inf
+            best_o[:] = -1
+            for j in range(m_obs):
+                if not obstacle_mask[env, j]:
+                    continue
+                dx = obstacles[env, j, 0] - px
+                dy = obstacles[env, j, 1] - py
+                s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
+                if s > sensing_radius or s >= best_s[k_ob - 1]:
+                    continue
+                q = k_ob - 1
+                while q > 0 and best_s[q - 1] > s:
+                    best_s[q] = best_s[q - 1]
+                    best_o[q] = best_o[q - 1]
+                    q -= 1
+                best_s[q] = s
+                best_o[q] = j
+            for q in range(k_ob):
+                j = best_o[q]
+                if j < 0:
+                    break
+                c0 = base_ob + 4 * q
+                v = obstacles[env, j, 0] - px
+                o[c0] = min(max(v, low[c0]), high[c0])
+                v = obstacles[env, j, 1] - py
+                o[c0 + 1] = min(max(v, low[c0 + 1]), high[c0 + 1])
+                o[c0 + 2] = min(max(obstacles[env, j, 2], low[c0 + 2]), high[c0 + 2])
+                o[c0 + 3] = 1.0
+
+
+_sense_serial, _sense_threaded = _serial_and_threaded(_sense)
+
+
+def sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+          num_neighbors, num_obstacles, low, high, quad_radius):
+    """Run :func:`_sense`; returns ``(obs (n, D) float32, slot_error, neighbor_dist, touching)``."""
+    n = state.shape[0]
+    out = np.empty((n, low.shape[0]), dtype=np.float32)
+    slot_error = np.empty(n)
+    neighbor_dist = np.empty(n)
+    touching = np.empty(n, dtype=np.int64)
+    kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
+    fn = _sense_threaded if n >= PARALLEL_THRESHOLD else _sense_serial
+    fn(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, float(sensing_radius),
+       int(num_neighbors), int(num_obstacles), low, high, out, slot_error, neighbor_dist, touching, float(quad_radius),
+       np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)), np.empty((n, ko), dtype=np.int64))
+    return out, slot_error, neighbor_dist, touching

@@ -22,11 +22,13 @@ index                      quantity                                             
 
 Neighbours are the other live quadrotors whose centres lie within the sensing radius, nearest
 first; obstacles are those whose surface lies within it, nearest surface first. Empty slots are
-all zeros. Values are clipped to the bounds of the observation space.
+all zeros. Values are clipped to the bounds of the observation space. Neighbours are the agents
+that flew during the step just taken (one that crashed in it is seen where it crashed, once).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,7 +75,12 @@ class ObservationLayout:
         return obs[..., self.obstacle_slice].reshape(obs.shape[:-1] + (self.num_obstacles, OBSTACLE_DIM))
 
     def bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """Finite low and high bounds of the observation space."""
+        """Finite low and high bounds of the observation space (copies)."""
+        low, high = self._bounds
+        return low.copy(), high.copy()
+
+    @functools.cached_property
+    def _bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         r = self.sensing_radius
         own = np.array([50.0] * 3 + [20.0] * 3 + [10.0] * 3 + [np.pi] * 3 + [50.0] * 3 + [20.0])
         nb = np.tile([r, r, r, 40.0, 40.0, 40.0, 1.0], self.num_neighbors)
@@ -87,13 +94,6 @@ class ObservationLayout:
         return low, high
 
 
-def _nearest(dist: NDArray, valid: NDArray, k: int) -> tuple[NDArray, NDArray]:
-    """Indices (..., k) of the k smallest valid distances along the last axis, and their validity."""
-    d = np.where(valid, dist, np.inf)
-    idx = np.argsort(d, axis=-1, kind="stable")[..., :k]
-    return idx, np.take_along_axis(valid, idx, axis=-1)
-
-
 def observe(
     layout: ObservationLayout,
     state: NDArray,
@@ -102,44 +102,23 @@ def observe(
     slot_vel: NDArray,
     obstacles: NDArray,
     obstacle_mask: NDArray,
-) -> NDArray[np.float32]:
-    """Observations (B, N, D) float32.
+    quad_radius: float = 0.0,
+) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Observations (B, N, D) float32 for every agent, plus what the same pass measures.
 
-    ``state`` (B, N, 12); ``alive`` (B, N); ``slot_pos``, ``slot_vel`` (B, N, 3); ``obstacles``
-    (B, M, 3) with ``obstacle_mask`` (B, M). Every agent gets an observation; dead agents are
-    neither observed as neighbours nor observers of anything in particular.
+    ``state`` (B, N, 12); ``alive`` (B, N): the agents that are sensed (and count for the distances);
+    ``slot_pos``, ``slot_vel`` (B, N, 3); ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M).
+    Also returns, each (B, N): the slot error norm (m), the centre distance to the nearest other
+    sensed agent (m, inf if none), and the number of sensed agents of higher index within
+    ``2 quad_radius`` (the touching pairs). Compiled in :func:`formation_env.kernels.sense`.
     """
+    from formation_env import kernels
+
     b, n, _ = state.shape
-    p = state[..., 0:3]
-    v = state[..., 3:6]
-    parts = [slot_pos - p, v, slot_vel, state[..., 6:9], state[..., 9:12], state[..., 2:3]]
-    r = layout.sensing_radius
-    if layout.num_neighbors:
-        rel = p[:, None, :, :] - p[:, :, None, :]  # [b, i, j] = p_j - p_i
-        dist = np.linalg.norm(rel, axis=-1)
-        valid = alive[:, None, :] & ~np.eye(n, dtype=bool)[None] & (dist <= r)
-        idx, ok = _nearest(dist, valid, layout.num_neighbors)
-        relv = v[:, None, :, :] - v[:, :, None, :]
-        nb_p = np.take_along_axis(rel, idx[..., None], axis=2)
-        nb_v = np.take_along_axis(relv, idx[..., None], axis=2)
-        nb = np.concatenate([nb_p, nb_v, np.ones(nb_p.shape[:-1] + (1,))], axis=-1) * ok[..., None]
-        parts.append(nb.reshape(b, n, -1))
-    if layout.num_obstacles:
-        m = obstacles.shape[1]
-        k = layout.num_obstacles
-        if m:
-            rel = obstacles[:, None, :, :2] - p[:, :, None, :2]  # (B, N, M, 2)
-            surface = np.linalg.norm(rel, axis=-1) - obstacles[:, None, :, 2]
-            valid = obstacle_mask[:, None, :] & (surface <= r)
-            idx, ok = _nearest(surface, valid, min(k, m))
-            o_rel = np.take_along_axis(rel, idx[..., None], axis=2)
-            o_r = np.take_along_axis(np.broadcast_to(obstacles[:, None, :, 2], surface.shape), idx, axis=2)
-            ob = np.concatenate([o_rel, o_r[..., None], np.ones(o_r.shape + (1,))], axis=-1) * ok[..., None]
-            if m < k:
-                ob = np.concatenate([ob, np.zeros((b, n, k - m, OBSTACLE_DIM))], axis=2)
-        else:
-            ob = np.zeros((b, n, k, OBSTACLE_DIM))
-        parts.append(ob.reshape(b, n, -1))
-    out = np.concatenate(parts, axis=-1)
     low, high = layout.bounds()
-    return np.clip(out, low, high).astype(np.float32)
+    obs, err, nn, touch = kernels.sense(
+        np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(alive).reshape(-1),
+        np.ascontiguousarray(slot_pos).reshape(b * n, 3), np.ascontiguousarray(slot_vel).reshape(b * n, 3),
+        obstacles, obstacle_mask, n, layout.sensing_radius, layout.num_neighbors, layout.num_obstacles,
+        low, high, quad_radius)
+    return obs.reshape(b, n, -1), err.reshape(b, n), nn.reshape(b, n), touch.reshape(b, n)
