@@ -6,6 +6,9 @@ Entry points:
 * :func:`env` - the same as a PettingZoo AEC env, through PettingZoo's conversion.
 * :func:`raw_env` - the ParallelEnv class itself.
 * :func:`scenario_names` - every named scenario.
+* ``gymnasium.make("formation_env/Formation-v0", ...)`` and ``gymnasium.make_vec(...)`` - the
+  formation as one agent (registered on import; :mod:`formation_env.vector`).
+* :func:`formation_env.sb3.make_vec_env` - an SB3 VecEnv, one slot per (environment, agent).
 """
 
 from __future__ import annotations
@@ -15,6 +18,9 @@ from typing import Any
 from formation_env.config import FormationConfig, make_config
 from formation_env.env import FormationParallelEnv
 from formation_env.scenarios import scenario_names
+from formation_env.vector import register as _register_gymnasium
+
+_register_gymnasium()
 
 __version__ = "0.1.0"
 __all__ = ["FormationConfig", "FormationParallelEnv", "env", "make_config", "parallel_env", "raw_env",

@@ -84,7 +84,7 @@ class FormationCore:
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
         self._cmd = np.zeros((b * n, 7))
-        self._agents_alive_at_end = np.zeros((b, n), dtype=bool)
+        self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
@@ -94,8 +94,7 @@ class FormationCore:
     def slots(self, t: NDArray | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Slot positions and velocities (B, N, 3) at times ``t`` (B,) (default: now)."""
         t = self.time() if t is None else t
-        lp = self.path.position(t)
-        lv = self.path.velocity(t)
+        lp, lv = self.path.sample(t)
         pos = np.empty((len(t), self.num_agents, 3))
         pos[..., :2] = lp[:, None, :] + self.offsets[None, :, :2]
         pos[..., 2] = self.config.altitude
@@ -124,15 +123,13 @@ class FormationCore:
                 seeds = [seeds[i] for i in idx]
         c = self.config
         n = self.num_agents
-        for k, e in enumerate(idx):
+        noise = np.empty((len(idx), n, 2))
+        for k, e in enumerate(idx):  # each environment draws from its own generator
             seed = None if seeds is None else seeds[k]
             if seed is not None or self.rngs[e] is None:
                 self.rngs[e] = np.random.default_rng(seed)
             rng = self.rngs[e]
-            noise = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
-            self.state[e] = 0.0
-            self.state[e, :, 0:3] = self.start
-            self.state[e, :, 0:2] += noise
+            noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
             if callable(c.obstacles):
                 gen = np.asarray(c.obstacles(rng), dtype=np.float64).reshape(-1, 3)
                 if len(gen) > self.obstacles.shape[1]:
@@ -142,6 +139,10 @@ class FormationCore:
                 self.obstacles[e, : len(gen)] = gen
                 self.obstacle_mask[e] = False
                 self.obstacle_mask[e, : len(gen)] = True
+        start = np.zeros((len(idx), n, 12))
+        start[:, :, 0:3] = self.start
+        start[:, :, 0:2] += noise
+        self.state[idx] = start
         self.alive[idx] = True
         self.steps[idx] = 0
         for a in self._acc.values():
@@ -150,18 +151,27 @@ class FormationCore:
             a[idx] = False
         self._min_clear[idx] = np.inf
         self._goal_time[idx] = np.inf
-        slot_pos, _ = self.slots()
-        self._last_err[idx] = np.linalg.norm(slot_pos[idx] - self.state[idx, :, 0:3], axis=-1)
-        return self.observe()
+        # Sense the reset environments only; the others keep the observation of their last step.
+        obs, err, _, _ = self._sense(idx, self.alive[idx])
+        self._last_err[idx] = err
+        full = self._obs.copy()
+        full[idx] = obs
+        self._obs = full
+        return full
+
+    def leader(self, t: NDArray | None = None) -> NDArray[np.float64]:
+        """The virtual leaders' ``x, y, vx, vy`` (B, 4) at times ``t`` (B,) (default: now)."""
+        lp, lv = self.path.sample(self.time() if t is None else t)
+        return np.concatenate([lp, lv], axis=-1)
 
     def observe(self) -> NDArray[np.float32]:
         """Observations (B, N, D) of the current state, the live agents sensed."""
-        slot_pos, slot_vel = self.slots()
-        return self._sense(self.alive, slot_pos, slot_vel)[0]
+        return self._sense(slice(None), self.alive)[0]
 
-    def _sense(self, sensed, slot_pos, slot_vel):
-        return observe(self.layout, self.state, sensed, slot_pos, slot_vel, self.obstacles, self.obstacle_mask,
-                       self.config.quad_radius)
+    def _sense(self, envs, sensed):
+        """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
+        return observe(self.layout, self.state[envs], sensed, self.leader(self.time()[envs]), self.offsets,
+                       self.config.altitude, self.obstacles[envs], self.obstacle_mask[envs], self.config.quad_radius)
 
     # -------------------------------------------------------------------- step
     def commands(self, actions: NDArray) -> NDArray[np.float64]:
@@ -198,9 +208,8 @@ class FormationCore:
         self.steps += 1
 
         p = self.state[..., 0:3]
-        slot_pos, slot_vel = self.slots()
         # One pass senses (the agents that flew in this step), and measures slot errors and distances.
-        obs, slot_error, nearest, touching = self._sense(active, slot_pos, slot_vel)
+        obs, slot_error, nearest, touching = self._sense(slice(None), active)
         obstacle_collision = active & (min_clear < 0.0)
         agent_collision = active & (nearest < 2.0 * c.quad_radius)
         crash = active & (crashed_test(self.state, c.bounds.z[0]) | (min_z <= c.bounds.z[0]))
@@ -232,6 +241,7 @@ class FormationCore:
         newly = np.isinf(self._goal_time) & formed & at_goal & live.all(axis=1)
         self._goal_time[newly] = self.time()[newly]
 
+        self._obs = obs
         return StepResult(obs, reward, terms, terminated, truncated, active, done, slot_error,
                           clearance, obstacle_collision, agent_collision, crash, out)
 

@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
-from formation_env.render import HumanViewer, draw_frame, path_samples
+from formation_env.render import HumanViewer, core_frame
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -138,7 +138,6 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self._trail: list[NDArray] = []
         self._viewer: HumanViewer | None = None
-        self._path_xy = path_samples(self.core.path, self.config.episode_seconds)
 
     # ------------------------------------------------------------------ spaces
     def _check_agent(self, agent: str) -> int:
@@ -219,11 +218,7 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
     def render(self):
         if self.render_mode is None:
             return None
-        core = self.core
-        slots, _ = core.slots()
-        frame = draw_frame(self.config.bounds.as_array(), core.state[0, :, 0:3], core.alive[0], slots[0],
-                           core.obstacles[0], core.obstacle_mask[0], self.config.quad_radius, self._path_xy,
-                           np.asarray(self._trail) if self._trail else None)
+        frame = core_frame(self.core, 0, np.asarray(self._trail) if self._trail else None)
         if self.render_mode == "rgb_array":
             return frame
         if self._viewer is None:

@@ -30,6 +30,9 @@ class LeaderPath(Protocol):
     def duration(self) -> float:
         """Time (s) at which the leader reaches its destination (inf for a closed path)."""
 
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Position and velocity together, ``((..., 2), (..., 2))``."""
+
 
 @dataclass(frozen=True)
 class Polyline:
@@ -55,6 +58,7 @@ class Polyline:
         object.__setattr__(self, "points", tuple(map(tuple, pts.tolist())))
         object.__setattr__(self, "_pts", pts)
         object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(seg)]))
+        object.__setattr__(self, "_dir", np.diff(pts, axis=0) / seg[:, None])  # unit vectors
 
     @property
     def length(self) -> float:
@@ -69,19 +73,19 @@ class Polyline:
         k = np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._cum) - 2)
         return s, k
 
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        tt = np.asarray(t, dtype=np.float64)
+        s, k = self._segment(tt)
+        a, d = self._pts[k], self._dir[k]
+        pos = a + (s - self._cum[k])[..., None] * d
+        vel = np.where((tt * self.speed < self.length)[..., None], d * self.speed, 0.0)
+        return pos, vel
+
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        s, k = self._segment(t)
-        a, b = self._pts[k], self._pts[k + 1]
-        frac = ((s - self._cum[k]) / (self._cum[k + 1] - self._cum[k]))[..., None]
-        return a + frac * (b - a)
+        return self.sample(t)[0]
 
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        tt = np.asarray(t, dtype=np.float64)
-        _, k = self._segment(tt)
-        d = self._pts[k + 1] - self._pts[k]
-        v = d / np.linalg.norm(d, axis=-1, keepdims=True) * self.speed
-        moving = (tt * self.speed < self.length)[..., None]
-        return np.where(moving, v, 0.0)
+        return self.sample(t)[1]
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,9 @@ class Circle:
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
         a = self._angle(t)
         return self.speed * np.stack([-np.sin(a), np.cos(a)], -1)
+
+    def sample(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self.position(t), self.velocity(t)
 
 
 def make_path(spec: "LeaderPath | str | Sequence[Sequence[float]]", speed: float | None = None) -> LeaderPath:

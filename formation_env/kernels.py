@@ -151,13 +151,14 @@ def rk4_open_loop(state, u, P, dt, substeps):
             0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
 
 
-def _sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+def _sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
            num_neighbors, num_obstacles, low, high, out, slot_error, neighbor_dist, touching, quad_radius,
            nb_d, nb_j, ob_d, ob_j):
     """Observation vectors (the layout of :mod:`formation_env.observations`) for every agent, in place.
 
     ``state`` (n, 12) with agent ``i`` in env ``i // agents_per_env``; ``alive`` (n,) marks the
-    agents that are sensed; ``slot_pos``, ``slot_vel`` (n, 3); ``obstacles`` (B, M, 3) with
+    agents that are sensed; ``leader`` (B, 4) the virtual leaders' ``x, y, vx, vy``; ``offsets``
+    (N, 2) the slots' offsets, flown at ``altitude``; ``obstacles`` (B, M, 3) with
     ``obstacle_mask`` (B, M). Writes ``out`` (n, D) float32, clipped to ``[low, high]``; and per agent
     the slot error norm, the centre distance to the nearest other sensed agent (inf if none) and
     the number of sensed agents of higher index whose surfaces touch (for pair counts).
@@ -174,12 +175,13 @@ def _sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_pe
         env = i // agents_per_env
         first = env * agents_per_env
         o = out[i]
+        slot = i - first
         px, py, pz = state[i, 0], state[i, 1], state[i, 2]
-        ex = slot_pos[i, 0] - px
-        ey = slot_pos[i, 1] - py
-        ez = slot_pos[i, 2] - pz
+        ex = leader[env, 0] + offsets[slot, 0] - px
+        ey = leader[env, 1] + offsets[slot, 1] - py
+        ez = altitude - pz
         slot_error[i] = np.sqrt(ex * ex + ey * ey + ez * ez)
-        own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], slot_vel[i, 0], slot_vel[i, 1], slot_vel[i, 2],
+        own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], leader[env, 2], leader[env, 3], 0.0,
                state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11], pz)
         for c in range(16):
             v = own[c]
@@ -263,7 +265,7 @@ def _sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_pe
 _sense_serial, _sense_threaded = _serial_and_threaded(_sense)
 
 
-def sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+def sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
           num_neighbors, num_obstacles, low, high, quad_radius):
     """Run :func:`_sense`; returns ``(obs (n, D) float32, slot_error, neighbor_dist, touching)``."""
     n = state.shape[0]
@@ -273,7 +275,7 @@ def sense(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per
     touching = np.empty(n, dtype=np.int64)
     kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
     fn = _sense_threaded if n >= PARALLEL_THRESHOLD else _sense_serial
-    fn(state, alive, slot_pos, slot_vel, obstacles, obstacle_mask, agents_per_env, float(sensing_radius),
+    fn(state, alive, leader, offsets, float(altitude), obstacles, obstacle_mask, agents_per_env, float(sensing_radius),
        int(num_neighbors), int(num_obstacles), low, high, out, slot_error, neighbor_dist, touching, float(quad_radius),
        np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)), np.empty((n, ko), dtype=np.int64))
     return out, slot_error, neighbor_dist, touching

@@ -98,8 +98,9 @@ def observe(
     layout: ObservationLayout,
     state: NDArray,
     alive: NDArray,
-    slot_pos: NDArray,
-    slot_vel: NDArray,
+    leader: NDArray,
+    offsets: NDArray,
+    altitude: float,
     obstacles: NDArray,
     obstacle_mask: NDArray,
     quad_radius: float = 0.0,
@@ -107,7 +108,8 @@ def observe(
     """Observations (B, N, D) float32 for every agent, plus what the same pass measures.
 
     ``state`` (B, N, 12); ``alive`` (B, N): the agents that are sensed (and count for the distances);
-    ``slot_pos``, ``slot_vel`` (B, N, 3); ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M).
+    ``leader`` (B, 4): each virtual leader's ``x, y, vx, vy``; ``offsets`` (N, 2): the slots'
+    offsets, flown at ``altitude`` (m); ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M).
     Also returns, each (B, N): the slot error norm (m), the centre distance to the nearest other
     sensed agent (m, inf if none), and the number of sensed agents of higher index within
     ``2 quad_radius`` (the touching pairs). Compiled in :func:`formation_env.kernels.sense`.
@@ -115,10 +117,10 @@ def observe(
     from formation_env import kernels
 
     b, n, _ = state.shape
-    low, high = layout.bounds()
+    low, high = layout._bounds
     obs, err, nn, touch = kernels.sense(
         np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(alive).reshape(-1),
-        np.ascontiguousarray(slot_pos).reshape(b * n, 3), np.ascontiguousarray(slot_vel).reshape(b * n, 3),
-        obstacles, obstacle_mask, n, layout.sensing_radius, layout.num_neighbors, layout.num_obstacles,
+        np.ascontiguousarray(leader, dtype=np.float64), np.ascontiguousarray(offsets[:, :2], dtype=np.float64),
+        altitude, obstacles, obstacle_mask, n, layout.sensing_radius, layout.num_neighbors, layout.num_obstacles,
         low, high, quad_radius)
     return obs.reshape(b, n, -1), err.reshape(b, n), nn.reshape(b, n), touch.reshape(b, n)

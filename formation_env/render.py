@@ -85,6 +85,15 @@ def draw_frame(
     return cv.img
 
 
+def core_frame(core, env: int = 0, trail: NDArray | None = None, width: int = 640) -> NDArray[np.uint8]:
+    """The frame of environment ``env`` of a :class:`formation_env.core.FormationCore`."""
+    cfg = core.config
+    slots, _ = core.slots()
+    return draw_frame(cfg.bounds.as_array(), core.state[env, :, 0:3], core.alive[env], slots[env],
+                      core.obstacles[env], core.obstacle_mask[env], cfg.quad_radius,
+                      path_samples(core.path, cfg.episode_seconds), trail, width)
+
+
 def path_samples(path, t_end: float, num: int = 400) -> NDArray:
     """Points (num, 2) along a leader path up to ``t_end`` (or one lap of a closed path)."""
     horizon = path.duration if np.isfinite(path.duration) else t_end

@@ -1,0 +1,298 @@
+"""Throughput of formation_env: the ParallelEnv, the batched core and the SB3 VecEnv.
+
+    python bench/throughput.py                   # the full table (about 5 minutes)
+    python bench/throughput.py --quick           # fewer configurations, shorter runs
+    python bench/throughput.py --peers DIR       # add the peers' results (bench-peers JSON) side by side
+    python bench/throughput.py --ppo             # also: the share of SB3 PPO's wall time spent in the env
+
+Protocol, the same as ``shared/bench-peers/_timing.py``: random actions sampled from the action
+space (per agent from ``env.action_space(agent).sample()`` for the ParallelEnv, one uniform draw
+for the whole batch for the batched entry points), reset whenever an episode ends (reset time
+included), 1 s of warm-up, then 3 timed runs of at least 3 s; the median is reported with
+min..max. Figures: env-steps/s, agent-steps/s, and agent-simulated-seconds per wall second (=
+agent-steps/s x the length of one env step), the figure comparable across simulators. Peak
+memory is each configuration's own (run in a fresh subprocess, ``ru_maxrss``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+# ----------------------------------------------------------------------------- timing protocol
+def _one_run(step, min_time_s):
+    env_steps = agent_steps = 0
+    reset_s = 0.0
+    t0 = time.perf_counter()
+    while True:
+        e, a, r = step()
+        env_steps += e
+        agent_steps += a
+        reset_s += r
+        t = time.perf_counter() - t0
+        if t >= min_time_s:
+            break
+    return {"wall_s": t, "env_steps_per_s": env_steps / t, "agent_steps_per_s": agent_steps / t,
+            "reset_frac": reset_s / t}
+
+
+def measure(step, min_time_s=3.0, repeats=3, warmup_s=1.0):
+    _one_run(step, warmup_s)
+    runs = [_one_run(step, min_time_s) for _ in range(repeats)]
+    out = {}
+    for k in ("env_steps_per_s", "agent_steps_per_s", "reset_frac"):
+        vals = [r[k] for r in runs]
+        out[k] = statistics.median(vals)
+        out[k + "_min"] = min(vals)
+        out[k + "_max"] = max(vals)
+    return out
+
+
+# ----------------------------------------------------------------------------- the steppers
+def parallel_env_stepper(num_agents):
+    import formation_env
+
+    kw = _overrides(num_agents)
+    env = formation_env.parallel_env(kw.pop("scenario"), **kw)
+    st = {"seed": 0}
+    env.reset(seed=0)
+    for a in env.possible_agents:
+        env.action_space(a).seed(0)
+
+    def step():
+        agents = list(env.agents)
+        env.step({a: env.action_space(a).sample() for a in agents})
+        r = 0.0
+        if not env.agents:
+            t0 = time.perf_counter()
+            st["seed"] += 1
+            env.reset(seed=st["seed"])
+            r = time.perf_counter() - t0
+        return 1, len(agents), r
+
+    return step, env.config.agent_dt, env.config
+
+
+def core_stepper(num_envs, num_agents):
+    import formation_env
+    from formation_env.core import FormationCore
+
+    cfg = _config(num_agents)
+    core = FormationCore(cfg, num_envs)
+    core.reset(seeds=list(range(num_envs)))
+    rng = np.random.default_rng(0)
+    shape = (num_envs, num_agents, core.action_dim)
+
+    def step():
+        active = int(core.alive.sum())
+        r = core.step(rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+        t = 0.0
+        if r.done.any():
+            t0 = time.perf_counter()
+            core.reset(mask=r.done)
+            t = time.perf_counter() - t0
+        return num_envs, active, t
+
+    return step, cfg.agent_dt, cfg
+
+
+def sb3_stepper(num_envs, num_agents):
+    from formation_env.sb3 import make_vec_env
+
+    venv = make_vec_env(num_envs, **_overrides(num_agents))
+    venv.seed(0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    shape = (venv.num_envs,) + venv.action_space.shape
+
+    def step():
+        active = int(venv.core.alive.sum())
+        venv.step(rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+        return num_envs, active, 0.0  # resets happen inside step (same-step autoreset)
+
+    return step, venv.config.agent_dt, venv.config
+
+
+def _overrides(num_agents):
+    if num_agents == 3:
+        return {"scenario": "paper_obstacle"}
+    # More agents: a grid formation in the same arena, the paper's obstacles removed (they sit on
+    # the lanes of the triangle); bounds widened to hold 32 quadrotors.
+    return {"scenario": "paper_obstacle", "num_agents": num_agents, "formation": "grid", "obstacles": (),
+            "formation_spacing": 1.0, "start": "slots", "bounds": {"x": (-12.0, 24.0), "y": (-12.0, 12.0), "z": (0.0, 4.0)}}
+
+
+def _config(num_agents):
+    import formation_env
+
+    kw = _overrides(num_agents)
+    return formation_env.make_config(kw.pop("scenario"), **kw)
+
+
+STEPPERS = {"parallel_env": lambda b, n: parallel_env_stepper(n), "core": core_stepper, "sb3": sb3_stepper}
+
+
+def run_one(kind, num_envs, num_agents, min_time, repeats):
+    import resource
+
+    step, dt, cfg = STEPPERS[kind](num_envs, num_agents)
+    res = measure(step, min_time_s=min_time, repeats=repeats)
+    res.update(kind=kind, num_envs=num_envs, num_agents=num_agents, dt=dt, sim_dt=cfg.sim_dt,
+               agent_sim_s_per_s=res["agent_steps_per_s"] * dt,
+               peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    return res
+
+
+# ----------------------------------------------------------------------------- PPO share
+def ppo_env_share(num_envs=16, timesteps=40_000):
+    """Fraction of SB3 PPO's (default MLP) wall time spent inside the VecEnv's step/reset."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from formation_env.sb3 import make_vec_env
+
+    torch.set_num_threads(1)
+    venv = make_vec_env(num_envs)
+    spent = {"t": 0.0}
+    inner_step, inner_reset = venv.step_wait, venv.reset
+
+    def timed(fn):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent["t"] += time.perf_counter() - t0
+        return wrapper
+
+    venv.step_wait, venv.reset = timed(inner_step), timed(inner_reset)
+    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=1024, seed=0, verbose=0, device="cpu")
+    t0 = time.perf_counter()
+    model.learn(timesteps)
+    wall = time.perf_counter() - t0
+    return {"num_envs": num_envs, "slots": venv.num_envs, "timesteps": timesteps, "wall_s": wall,
+            "env_s": spent["t"], "env_share": spent["t"] / wall}
+
+
+# ----------------------------------------------------------------------------- driver
+def fmt(x):
+    if not np.isfinite(x):
+        return "-"
+    if x >= 1e6:
+        return f"{x / 1e6:.2f}M"
+    if x >= 1e3:
+        return f"{x / 1e3:.1f}k"
+    return f"{x:.1f}"
+
+
+def plan(quick):
+    if quick:
+        return ([("parallel_env", 1, 3)] + [("core", b, 3) for b in (1, 1024, 4096)] + [("sb3", 4096, 3)]
+                + [("core", 256, n) for n in (8, 32)])
+    return ([("parallel_env", 1, 3)] + [(k, b, 3) for k in ("core", "sb3") for b in (1, 64, 1024, 4096)]
+            + [("core", 256, n) for n in (3, 8, 16, 32)])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer configurations, 1 s runs")
+    ap.add_argument("--min-time", type=float, default=3.0, help="seconds per timed run (default 3)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (default 3)")
+    ap.add_argument("--peers", metavar="DIR", help="folder of the peers' bench-peers JSON results to show beside ours")
+    ap.add_argument("--ppo", action="store_true", help="measure the env's share of SB3 PPO's wall time (16 envs)")
+    ap.add_argument("--out", default=os.path.join(HERE, "results.json"), help="JSON output (default bench/results.json)")
+    ap.add_argument("--one", nargs=3, metavar=("KIND", "B", "N"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.one:  # a single configuration in this process (called by the driver for clean memory figures)
+        print(json.dumps(run_one(args.one[0], int(args.one[1]), int(args.one[2]), args.min_time, args.repeats)))
+        return 0
+    min_time = 1.0 if args.quick else args.min_time
+    rows = []
+    hdr = (f"{'entry point':14s} {'envs':>5s} {'agents':>6s} {'env-steps/s':>12s} {'agent-steps/s':>14s} "
+           f"{'agent-sim-s/s':>14s} {'spread (agent-sim-s/s)':>24s} {'reset%':>6s} {'peak MiB':>9s}")
+    print(f"formation_env throughput, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores")
+    print(hdr)
+    for kind, b, n in plan(args.quick):
+        cmd = [sys.executable, os.path.abspath(__file__), "--one", kind, str(b), str(n),
+               "--min-time", str(min_time), "--repeats", str(args.repeats)]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+        r = json.loads(out)
+        rows.append(r)
+        spread = f"{fmt(r['agent_steps_per_s_min'] * r['dt'])}..{fmt(r['agent_steps_per_s_max'] * r['dt'])}"
+        print(f"{kind:14s} {b:5d} {n:6d} {fmt(r['env_steps_per_s']):>12s} {fmt(r['agent_steps_per_s']):>14s} "
+              f"{fmt(r['agent_sim_s_per_s']):>14s} {spread:>24s} {100 * r['reset_frac']:6.1f} {r['peak_rss_mib']:9.0f}",
+              flush=True)
+    per_agent = {r["num_agents"]: 1e9 / r["agent_steps_per_s"] for r in rows if r["kind"] == "core" and r["num_envs"] == 256}
+    if per_agent:
+        print("cost per agent-step (ns) at 256 envs by agents per env: "
+              + ", ".join(f"N={k}: {v:.0f}" for k, v in sorted(per_agent.items())))
+    result = {"date": str(datetime.date.today()), "machine": platform.platform(), "cpu_count": os.cpu_count(),
+              "rows": rows}
+    if args.ppo:
+        share = ppo_env_share()
+        result["ppo"] = share
+        print(f"SB3 PPO, default MLP, {share['num_envs']} envs ({share['slots']} slots), {share['timesteps']} steps: "
+              f"{100 * share['env_share']:.1f}% of {share['wall_s']:.1f} s in the env")
+    if args.peers:
+        result["peers"] = peers_table(args.peers, rows)
+    with open(args.out, "w") as f:
+        json.dump(result, f, indent=1)
+    print(f"wrote {args.out}")
+    return 0
+
+
+PEER_ROWS = (  # (file, config prefix, label)
+    ("pyflyt.json", "MAQuadXHover 3 agents agent_hz=40", "PyFlyt MAQuadXHoverEnvV2, 3 agents (default)"),
+    ("rotorpy.json", "cmd_ctbr num_envs=8192", "RotorPy QuadrotorEnv, 8192 envs"),
+    ("mpe2.json", "simple_spread_v3 N=3 continuous", "mpe2 simple_spread_v3, 3 agents"),
+    ("vmas.json", "navigation 3 agents num_envs=8192", "VMAS navigation, 8192 envs"),
+)
+
+
+def peers_table(folder, rows):
+    """The peers' agent-sim-s per wall second beside ours, and the ratios the targets name."""
+    peers = {}
+    for fname, prefix, label in PEER_ROWS:
+        path = os.path.join(folder, fname)
+        if not os.path.exists(path):
+            continue
+        with open(path) as f:
+            data = json.load(f)
+        for r in data["rows"]:
+            if r["config"].startswith(prefix):
+                peers[label] = r["agent_steps_per_s"] * r["dt"]
+                break
+    ours = {(r["kind"], r["num_envs"], r["num_agents"]): r["agent_sim_s_per_s"] for r in rows}
+    print("\nside by side, agent-simulated-seconds per wall second:")
+    for label, v in peers.items():
+        print(f"  {label:48s} {fmt(v):>10s}")
+    pz, core, sb3 = ours.get(("parallel_env", 1, 3)), ours.get(("core", 4096, 3)), ours.get(("sb3", 4096, 3))
+    pyflyt = peers.get(PEER_ROWS[0][2])
+    rotorpy = peers.get(PEER_ROWS[1][2])
+    ratios = {}
+    if pz and pyflyt:
+        ratios["parallel_env_vs_pyflyt"] = pz / pyflyt
+    if core and rotorpy:
+        ratios["core_4096_vs_rotorpy_8192"] = core / rotorpy
+    if sb3 and rotorpy:
+        ratios["sb3_4096_vs_rotorpy_8192"] = sb3 / rotorpy
+    for k, v in ratios.items():
+        print(f"  {k:48s} {v:10.0f}x")
+    return {"peers": peers, "ratios": ratios}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

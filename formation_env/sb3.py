@@ -1,0 +1,184 @@
+"""A stable-baselines3 VecEnv with one slot per (environment, agent): parameter sharing, no SuperSuit.
+
+    from stable_baselines3 import PPO
+    from formation_env.sb3 import make_vec_env
+
+    venv = make_vec_env(num_envs=16, scenario="paper_obstacle")   # 16 formations x 3 quadrotors = 48 slots
+    PPO("MlpPolicy", venv).learn(100_000)
+
+Slot ``k`` is agent ``k % N`` of environment ``k // N``; every slot sees its agent's own
+observation and acts for it, so one policy drives every quadrotor. SB3 semantics: the env resets
+in the same step (the observation returned for a finished slot is its next episode's first),
+``info["terminal_observation"]`` holds the last observation, ``info["TimeLimit.truncated"]`` says
+whether the end was a time limit (so SB3 bootstraps). At the end of an environment's episode its
+slots also get ``info["formation_episode"]``, the metrics of ``baselines.evaluate``.
+
+What a crashed agent's slot does while its teammates fly on, ``dead_agent=``:
+
+* ``"absorb"`` (default): the slot's episode ends (``done``, terminated, ``terminal_observation``
+  its last real observation). Until its environment's episode ends, the slot sits in an
+  absorbing state: zero observation, zero reward, ``done=False``, ``info["active"] = False``; the
+  teammates fly on as in the PettingZoo env. When the environment's episode ends, the slot gets
+  ``done=True`` (terminal, not truncated: the absorbing state is worth zero) and starts afresh with
+  the others. (PettingZoo adapters call this "black death".)
+* ``"reset"``: the environment's episode ends when any agent's does: the agent that crashed is
+  terminated, its teammates are truncated (``TimeLimit.truncated = True``, so SB3 bootstraps
+  their values), and the environment resets. Every transition is a real one.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env import VecEnv
+
+from formation_env.config import make_config
+from formation_env.core import FormationCore
+from formation_env.render import core_frame
+from formation_env.vector import check_batch_actions
+
+DEAD_AGENT_MODES = ("absorb", "reset")
+
+
+class AgentSlot:
+    """What ``get_attr``, ``set_attr`` and ``env_method`` reach for one slot of the VecEnv."""
+
+    def __init__(self, vec: "FormationVecEnv", env_index: int, agent_index: int):
+        self._vec = vec
+        self.env_index = env_index
+        self.agent_index = agent_index
+        self.agent = f"quad_{agent_index}"
+        self.render_mode = vec._render_mode
+
+    @property
+    def config(self):
+        return self._vec.config
+
+    @property
+    def active(self) -> bool:
+        """Whether this slot's agent is flying."""
+        return bool(self._vec.core.alive[self.env_index, self.agent_index])
+
+    def episode_metrics(self) -> dict[str, float]:
+        """The metrics of this slot's environment's episode so far."""
+        return self._vec.core.episode_metrics(self.env_index)
+
+    def render(self) -> NDArray[np.uint8]:
+        return core_frame(self._vec.core, self.env_index)
+
+
+class FormationVecEnv(VecEnv):
+    """``num_envs`` formations of ``N`` quadrotors as ``num_envs * N`` SB3 slots (see the module docstring)."""
+
+    def __init__(self, num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb",
+                 render_mode: str | None = None, **config: Any):
+        if dead_agent not in DEAD_AGENT_MODES:
+            raise ValueError(f"unknown dead_agent {dead_agent!r}; valid: {list(DEAD_AGENT_MODES)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array'] or None")
+        self.config = make_config(scenario, **config)
+        self.core = FormationCore(self.config, num_envs)
+        self.dead_agent = dead_agent
+        self._render_mode = render_mode
+        self.num_formations = num_envs
+        self.agents_per_env = n = self.config.num_agents
+        self._slots = [AgentSlot(self, b, i) for b in range(num_envs) for i in range(n)]
+        low, high = self.core.layout.bounds()
+        super().__init__(num_envs * n, spaces.Box(low, high, dtype=np.float32),
+                         spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32))
+        self._actions: NDArray | None = None
+        self._env_seeds: list[int | None] = [None] * num_envs
+
+    # ------------------------------------------------------------- reset/step
+    def reset(self) -> NDArray[np.float32]:
+        seeds = [self._seeds[b * self.agents_per_env] for b in range(self.num_formations)]
+        obs = self.core.reset(seeds=seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: NDArray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        b, n = self.num_formations, self.agents_per_env
+        a = check_batch_actions(self._actions, (self.num_envs, self.core.action_dim))
+        self._actions = None
+        r = self.core.step(a.reshape(b, n, -1))
+        obs = r.obs.reshape(self.num_envs, -1)
+        rewards = r.reward.reshape(-1).astype(np.float32)
+        ended = r.terminated.reshape(-1)  # slots whose agent's episode ended in this step
+        if self.dead_agent == "reset":
+            env_done = r.done | r.terminated.any(axis=1)
+            slot_env_done = np.repeat(env_done, n)
+            dones = slot_env_done
+            truncated = slot_env_done & ~ended
+            terminal = obs
+        else:
+            env_done = r.done
+            slot_env_done = np.repeat(env_done, n)
+            active = r.active.reshape(-1)
+            dones = ended | slot_env_done
+            truncated = slot_env_done & active & ~ended & np.repeat(r.truncated, n)
+            terminal = np.where(active[:, None], obs, 0.0).astype(np.float32)
+            obs = np.where(self.core.alive.reshape(-1)[:, None], obs, 0.0).astype(np.float32)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if self.dead_agent == "absorb":
+            for k in np.flatnonzero(~self.core.alive.reshape(-1) & ~slot_env_done):
+                infos[k]["active"] = False
+        for k in np.flatnonzero(dones):
+            infos[k]["terminal_observation"] = terminal[k]
+            infos[k]["TimeLimit.truncated"] = bool(truncated[k])
+        if env_done.any():
+            for e in np.flatnonzero(env_done):
+                metrics = self.core.episode_metrics(e)
+                for k in range(e * n, (e + 1) * n):
+                    infos[k]["formation_episode"] = metrics
+            fresh = self.core.reset(mask=env_done).reshape(self.num_envs, -1)
+            obs = np.where(slot_env_done[:, None], fresh, obs)
+        return obs, rewards, dones, infos
+
+    # -------------------------------------------------------------- seeding
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seeds for the next reset: environment ``b`` gets ``seed + b`` (all its slots report it)."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        self._seeds = [seed + k // self.agents_per_env for k in range(self.num_envs)]
+        return self._seeds
+
+    # ------------------------------------------------------- attribute access
+    def _targets(self, indices) -> list[AgentSlot]:
+        return [self._slots[i] for i in self._get_indices(indices)]
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(s, attr_name) for s in self._targets(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for s in self._targets(indices):
+            setattr(s, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [getattr(s, method_name)(*method_args, **method_kwargs) for s in self._targets(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[NDArray[np.uint8] | None]:
+        if self._render_mode != "rgb_array":
+            return [None] * self.num_envs
+        frames = [core_frame(self.core, b) for b in range(self.num_formations)]
+        return [frames[k // self.agents_per_env] for k in range(self.num_envs)]
+
+    def close(self) -> None:
+        pass
+
+
+def make_vec_env(num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb", **config: Any) -> FormationVecEnv:
+    """An SB3 VecEnv of ``num_envs`` formations (``num_envs * N`` slots) of ``scenario`` with ``config`` overrides."""
+    return FormationVecEnv(num_envs, scenario, dead_agent=dead_agent, **config)

@@ -1,0 +1,198 @@
+"""Gymnasium entry points: the whole formation as one agent, single and vectorised.
+
+    import formation_env, gymnasium
+    env = gymnasium.make("formation_env/Formation-v0", scenario="paper_obstacle")
+    envs = gymnasium.make_vec("formation_env/Formation-v0", num_envs=64, vectorization_mode="vector_entry_point")
+
+The joint agent observes every quadrotor's observation, concatenated (``N * D``), and acts for
+all of them (``N * A``, each quadrotor's action as in the PettingZoo env). Its reward is the mean
+of the quadrotors' rewards. The episode is *terminated* as soon as any quadrotor's is (a
+collision, crash or leaving the bounds: the formation is lost) and *truncated* at the time limit.
+``info`` holds the reward terms (means over the quadrotors) and, at the end, ``episode`` metrics.
+
+The vector env steps all its environments in one call of the batched core and resets them in
+the same step (``metadata["autoreset_mode"] = SAME_STEP``): the observation returned for a
+finished environment is its next episode's first, and ``info["final_obs"]`` holds the last one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
+
+from formation_env.config import make_config
+from formation_env.core import FormationCore, StepResult
+from formation_env.render import HumanViewer, core_frame
+
+ENV_ID = "formation_env/Formation-v0"
+
+
+def check_batch_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """Actions as a float array of ``shape``; raises on a wrong shape or NaN/inf (clipping is the core's)."""
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[:3].tolist()
+        raise ValueError(f"actions contain NaN or infinite values (first at index {bad})")
+    return a
+
+
+class _Joint:
+    """The joint view of a core: (B, N*D) observations, (B, N*A) actions, per-environment rewards."""
+
+    def __init__(self, num_envs: int, scenario: str | None, config: dict[str, Any]):
+        self.config = make_config(scenario, **config)
+        self.core = FormationCore(self.config, num_envs)
+        n, d, a = self.config.num_agents, self.core.layout.dim, self.core.action_dim
+        low, high = self.core.layout.bounds()
+        self.single_observation_space = spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (n * a,), dtype=np.float32)
+        self.obs_dim, self.act_dim = n * d, n * a
+
+    def step(self, actions: Any):
+        b = self.core.num_envs
+        a = check_batch_actions(actions, (b, self.act_dim)).reshape(b, self.config.num_agents, -1)
+        r = self.core.step(a)
+        obs = r.obs.reshape(b, -1)
+        reward = r.reward.mean(axis=1)
+        terminated = r.terminated.any(axis=1)
+        truncated = r.truncated & ~terminated
+        return r, obs, reward, terminated, truncated
+
+    @staticmethod
+    def terms(r: StepResult, env: int) -> dict[str, float]:
+        return {k: float(v[env].mean()) for k, v in r.terms.items()}
+
+
+class FormationGymEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """The formation as one Gymnasium agent (see the module docstring). Same arguments as
+    ``formation_env.parallel_env``: ``scenario``, ``render_mode`` and config overrides."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str | None = None, render_mode: str | None = None, **config: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None")
+        self._joint = _Joint(1, scenario, config)
+        self.config = self._joint.config
+        self.core = self._joint.core
+        self.observation_space = self._joint.single_observation_space
+        self.action_space = self._joint.single_action_space
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
+        self._viewer: HumanViewer | None = None
+        self._trail: list[NDArray] = []
+        self._done = True
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self.core.reset(seeds=[seed])[0].reshape(-1)
+        self._done = False
+        self._trail = [self.core.state[0, :, 0:3].copy()]
+        if self.render_mode == "human":
+            self.render()
+        return obs, {}
+
+    def step(self, action):
+        if self._done:
+            raise RuntimeError("the episode is over: call reset() before step()")
+        r, obs, reward, terminated, truncated = self._joint.step(np.asarray(action)[None])
+        info: dict[str, Any] = {"reward_terms": self._joint.terms(r, 0),
+                                "slot_error": r.slot_error[0].copy(), "clearance": r.clearance[0].copy()}
+        self._done = bool(terminated[0] or truncated[0])
+        if self._done:
+            info["episode"] = self.core.episode_metrics(0)
+        self._trail.append(self.core.state[0, :, 0:3].copy())
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        frame = core_frame(self.core, 0, np.asarray(self._trail))
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+class FormationVectorEnv(VectorEnv):
+    """``num_envs`` joint-agent formations stepped by one batched core, reset in the same step."""
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP, "render_fps": 10}
+
+    def __init__(self, num_envs: int = 1, scenario: str | None = None, render_mode: str | None = None, **config: Any):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array'] or None")
+        self._joint = _Joint(num_envs, scenario, config)
+        self.config = self._joint.config
+        self.core = self._joint.core
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.single_observation_space = self._joint.single_observation_space
+        self.single_action_space = self._joint.single_action_space
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+        if seed is not None:
+            self._np_random, _ = gymnasium.utils.seeding.np_random(seeds[0])
+        obs = self.core.reset(seeds=seeds)
+        return obs.reshape(self.num_envs, -1), {}
+
+    def step(self, actions):
+        r, obs, reward, terminated, truncated = self._joint.step(actions)
+        done = terminated | truncated
+        infos: dict[str, Any] = {}
+        if done.any():
+            idx = np.flatnonzero(done)
+            final = np.full(self.num_envs, None, dtype=object)
+            for e in idx:
+                final[e] = obs[e].copy()
+            infos["final_obs"] = final
+            infos["_final_obs"] = done.copy()
+            metrics = [self.core.episode_metrics(e) for e in idx]
+            infos["episode"] = {k: np.zeros(self.num_envs) for k in metrics[0]}
+            for e, m in zip(idx, metrics):
+                for k, v in m.items():
+                    infos["episode"][k][e] = v
+            infos["_episode"] = done.copy()
+            obs = self.core.reset(mask=done).reshape(self.num_envs, -1)
+        return obs, reward.astype(np.float64), terminated, truncated, infos
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        return np.stack([core_frame(self.core, e) for e in range(self.num_envs)])
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
+
+
+def register() -> None:
+    """Register ``formation_env/Formation-v0`` with Gymnasium (done on ``import formation_env``)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="formation_env.vector:FormationGymEnv",
+                           vector_entry_point="formation_env.vector:FormationVectorEnv", disable_env_checker=False)
