@@ -32,7 +32,7 @@ METRICS = (
 class StepResult:
     """What one batched step produces. Shapes: B environments, N agents, D observation size."""
 
-    obs: NDArray[np.float32]  # (B, N, D)
+    obs: NDArray[np.float32]  # (B, N, D); zeros for agents that were out of the episode already
     reward: NDArray[np.float64]  # (B, N)
     terms: dict[str, NDArray[np.float64]]  # each (B, N)
     terminated: NDArray[np.bool_]  # (B, N): the agent's episode ended in this step
@@ -207,14 +207,12 @@ class FormationCore:
         min_z = min_z.reshape(b, n)
         self.steps += 1
 
-        p = self.state[..., 0:3]
         # One pass senses (the agents that flew in this step), and measures slot errors and distances.
         obs, slot_error, nearest, touching = self._sense(slice(None), active)
         obstacle_collision = active & (min_clear < 0.0)
         agent_collision = active & (nearest < 2.0 * c.quad_radius)
         crash = active & (crashed_test(self.state, c.bounds.z[0]) | (min_z <= c.bounds.z[0]))
-        inside = np.all((p >= self._bounds[:, 0]) & (p <= self._bounds[:, 1]), axis=-1)
-        out = active & ~inside & ~crash
+        out = active & ~crash & ~self._inside()
         terminated = obstacle_collision | agent_collision | crash | out
         clearance = np.minimum(min_clear, nearest - 2.0 * c.quad_radius)
 
@@ -227,23 +225,30 @@ class FormationCore:
 
         # Episode metrics.
         live = self.alive
-        self._acc["sq_err"] += np.sum(np.where(live, slot_error**2, 0.0), axis=1)
+        self._last_err = np.where(live, slot_error, np.nan)
+        self._acc["sq_err"] += np.nansum(self._last_err**2, axis=1)
         self._acc["err_n"] += live.sum(axis=1)
         self._acc["pairs"] += touching.sum(axis=1)
         self._acc["ret"] += reward.mean(axis=1)
         self._acc_agents["obstacle"] |= obstacle_collision
         self._acc_agents["agent"] |= agent_collision
         self._acc_agents["crash"] |= crash | out
-        self._min_clear = np.minimum(self._min_clear, np.where(active, min_clear, np.inf).min(axis=1))
-        self._last_err = np.where(live, slot_error, np.nan)
-        formed = _formation_error(self._last_err) < c.success_tolerance
+        self._min_clear = np.minimum(self._min_clear, min_clear.min(axis=1))  # inf for agents that did not fly
         at_goal = self.time() >= self.path.duration - 1e-9
-        newly = np.isinf(self._goal_time) & formed & at_goal & live.all(axis=1)
-        self._goal_time[newly] = self.time()[newly]
-
-        self._obs = obs
+        if at_goal.any():
+            formed = _formation_error(self._last_err) < c.success_tolerance
+            newly = np.isinf(self._goal_time) & formed & at_goal & live.all(axis=1)
+            self._goal_time[newly] = self.time()[newly]
+        self._obs = obs  # agents already out of the episode observe zeros (the kernel skips them)
         return StepResult(obs, reward, terms, terminated, truncated, active, done, slot_error,
                           clearance, obstacle_collision, agent_collision, crash, out)
+
+    def _inside(self) -> NDArray[np.bool_]:
+        """Whether each agent (B, N) is inside the bounds."""
+        p = self.state[..., 0:3]
+        b = self._bounds
+        return ((p[..., 0] >= b[0, 0]) & (p[..., 0] <= b[0, 1]) & (p[..., 1] >= b[1, 0]) & (p[..., 1] <= b[1, 1])
+                & (p[..., 2] >= b[2, 0]) & (p[..., 2] <= b[2, 1]))
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:

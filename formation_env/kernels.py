@@ -161,7 +161,8 @@ def _sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, ag
     (N, 2) the slots' offsets, flown at ``altitude``; ``obstacles`` (B, M, 3) with
     ``obstacle_mask`` (B, M). Writes ``out`` (n, D) float32, clipped to ``[low, high]``; and per agent
     the slot error norm, the centre distance to the nearest other sensed agent (inf if none) and
-    the number of sensed agents of higher index whose surfaces touch (for pair counts).
+    the number of sensed agents of higher index whose surfaces touch (for pair counts). Agents not
+    sensed get zeros, an infinite slot error and no distances.
     ``nb_d, nb_j, ob_d, ob_j`` are scratch rows (n, max(k, 1)) for the nearest-k insertion.
     """
     n = state.shape[0]
@@ -176,6 +177,13 @@ def _sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, ag
         first = env * agents_per_env
         o = out[i]
         slot = i - first
+        if not alive[i]:  # out of the episode: observes nothing
+            for c in range(o.shape[0]):
+                o[c] = 0.0
+            slot_error[i] = np.inf
+            neighbor_dist[i] = np.inf
+            touching[i] = 0
+            continue
         px, py, pz = state[i, 0], state[i, 1], state[i, 2]
         ex = leader[env, 0] + offsets[slot, 0] - px
         ey = leader[env, 1] + offsets[slot, 1] - py

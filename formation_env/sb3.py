@@ -11,7 +11,8 @@ observation and acts for it, so one policy drives every quadrotor. SB3 semantics
 in the same step (the observation returned for a finished slot is its next episode's first),
 ``info["terminal_observation"]`` holds the last observation, ``info["TimeLimit.truncated"]`` says
 whether the end was a time limit (so SB3 bootstraps). At the end of an environment's episode its
-slots also get ``info["formation_episode"]``, the metrics of ``baselines.evaluate``.
+slots also get ``info["formation_episode"]``, the metrics of ``baselines.evaluate``. The info dicts
+of slots that did not end in a step are shared and read-only (writing to one raises; copy it).
 
 What a crashed agent's slot does while its teammates fly on, ``dead_agent=``:
 
@@ -41,6 +42,28 @@ from formation_env.render import core_frame
 from formation_env.vector import check_batch_actions
 
 DEAD_AGENT_MODES = ("absorb", "reset")
+
+
+class _SharedInfo(dict):
+    """An info dict shared by many slots, hence read-only: copy it (``dict(info)``) to change it."""
+
+    def _read_only(self, *args: Any, **kwargs: Any):
+        raise TypeError("this info dict is shared by the slots that did not end and is read-only; copy it first")
+
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = _read_only
+
+    def copy(self) -> dict:
+        return dict(self)
+
+    def __deepcopy__(self, memo) -> dict:
+        return dict(self)
+
+    def __reduce__(self):
+        return (dict, (dict(self),))
+
+
+_EMPTY_INFO = _SharedInfo()
+_DORMANT_INFO = _SharedInfo(active=False)
 
 
 class AgentSlot:
@@ -119,29 +142,35 @@ class FormationVecEnv(VecEnv):
             slot_env_done = np.repeat(env_done, n)
             dones = slot_env_done
             truncated = slot_env_done & ~ended
-            terminal = obs
+            dormant = None
         else:
             env_done = r.done
             slot_env_done = np.repeat(env_done, n)
-            active = r.active.reshape(-1)
             dones = ended | slot_env_done
-            truncated = slot_env_done & active & ~ended & np.repeat(r.truncated, n)
-            terminal = np.where(active[:, None], obs, 0.0).astype(np.float32)
-            obs = np.where(self.core.alive.reshape(-1)[:, None], obs, 0.0).astype(np.float32)
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if self.dead_agent == "absorb":
-            for k in np.flatnonzero(~self.core.alive.reshape(-1) & ~slot_env_done):
-                infos[k]["active"] = False
+            truncated = slot_env_done & r.active.reshape(-1) & ~ended & np.repeat(r.truncated, n)
+            dormant = ~self.core.alive.reshape(-1) & ~slot_env_done  # incl. the slots that end now
+        # Slots that did not end share read-only info dicts: no per-slot allocation in the hot loop.
+        info_arr = np.full(self.num_envs, _EMPTY_INFO, dtype=object)
+        if dormant is not None and dormant.any():
+            info_arr[dormant] = _DORMANT_INFO
+        infos: list[dict[str, Any]] = info_arr.tolist()
+        # The core's observation of an agent already out of the episode is zeros: the absorbing one.
         for k in np.flatnonzero(dones):
-            infos[k]["terminal_observation"] = terminal[k]
-            infos[k]["TimeLimit.truncated"] = bool(truncated[k])
+            info = {"terminal_observation": obs[k].copy(), "TimeLimit.truncated": bool(truncated[k])}
+            if dormant is not None and dormant[k]:
+                info["active"] = False
+            infos[k] = info
+        if dormant is not None:
+            just_ended = ended & ~slot_env_done
+            if just_ended.any():
+                obs[just_ended] = 0.0
         if env_done.any():
             for e in np.flatnonzero(env_done):
                 metrics = self.core.episode_metrics(e)
                 for k in range(e * n, (e + 1) * n):
                     infos[k]["formation_episode"] = metrics
-            fresh = self.core.reset(mask=env_done).reshape(self.num_envs, -1)
-            obs = np.where(slot_env_done[:, None], fresh, obs)
+            # The core's reset returns the whole batch: these observations, the reset rows replaced.
+            obs = self.core.reset(mask=env_done).reshape(self.num_envs, -1)
         return obs, rewards, dones, infos
 
     # -------------------------------------------------------------- seeding
