@@ -8,7 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.common import SetpointPolicy
-from formation_env.apf import APFParams, select_setpoint
+from formation_env.apf import APFParams
+from formation_env.guidance import apf_setpoint
 
 
 class APFPDPolicy(SetpointPolicy):
@@ -26,12 +27,4 @@ class APFPDPolicy(SetpointPolicy):
         self.params = self.config.apf if params is None else params
 
     def setpoint(self, obs: NDArray) -> NDArray[np.float64]:
-        rq = self.config.quad_radius
-        nb = self.layout.neighbors(obs).astype(np.float64)
-        ob = self.layout.obstacles(obs).astype(np.float64)
-        rep = np.concatenate([nb[..., 0:2], ob[..., 0:2]], axis=-2)
-        radii = np.concatenate([np.full(nb.shape[:-1], 2 * rq), ob[..., 2] + rq], axis=-1)
-        mask = np.concatenate([nb[..., 6], ob[..., 3]], axis=-1) > 0.5
-        target = self.target(obs)
-        sp_xy, _ = select_setpoint(target[..., :2], rep, radii, mask, self.params)
-        return np.concatenate([sp_xy, target[..., 2:3]], axis=-1)
+        return apf_setpoint(obs, self.layout, self.config.quad_radius, self.params, self.lead_time)

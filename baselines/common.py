@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from formation_env import observations as O
 from formation_env.config import FormationConfig
 from formation_env.control import pd_control
+from formation_env.guidance import apf_setpoint, lead_time, led_target
 from formation_env.observations import ObservationLayout
 
 
@@ -47,19 +48,17 @@ class Policy:
 
 class SetpointPolicy(Policy):
     """A policy that chooses a position setpoint relative to the quadrotor and flies it with the
-    env's action type: directly for ``position``, or through the PD cascade of
-    :mod:`formation_env.control` (evaluated once per agent step) for ``thrust_torque``."""
+    env's action type: directly for ``position``; as the correction of the env's APF setpoint for
+    ``apf_residual``; through the PD cascade of :mod:`formation_env.control` (evaluated once per
+    agent step) for ``thrust_torque``."""
 
     def __init__(self, env_or_config: Any, lead: bool = True):
         super().__init__(env_or_config)
-        g = self.config.gains
-        # With zero desired velocity the PD position loop lags a target moving at v by v kd / kp;
-        # aiming that far ahead of the slot cancels the lag.
-        self.lead_time = g.kd_x / g.kp_x if lead and g.kp_x > 0 else 0.0
+        self.lead_time = lead_time(self.config.gains) if lead else 0.0
 
     def target(self, obs: NDArray) -> NDArray[np.float64]:
         """The slot target relative to the quadrotor (..., 3), led by the slot velocity."""
-        return obs[..., O.SLOT_ERROR].astype(np.float64) + self.lead_time * obs[..., O.SLOT_VELOCITY]
+        return led_target(obs, self.lead_time)
 
     def setpoint(self, obs: NDArray) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -71,6 +70,10 @@ class SetpointPolicy(Policy):
         if cfg.action_type == "position":
             pxy, pz = cfg.position_range
             return np.clip(sp / np.array([pxy, pxy, pz]), -1.0, 1.0).astype(np.float32)
+        if cfg.action_type == "apf_residual":  # the correction that turns the env's APF setpoint into ours
+            base = apf_setpoint(obs, self.layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains))
+            rxy, rz = cfg.residual_range
+            return np.clip((sp - base) / np.array([rxy, rxy, rz]), -1.0, 1.0).astype(np.float32)
         # thrust_torque: the PD cascade on the observed state, the quadrotor at the horizontal origin.
         state = np.zeros(obs.shape[:-1] + (12,))
         state[..., 2] = obs[..., O.ALTITUDE]

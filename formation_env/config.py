@@ -19,10 +19,10 @@ from formation_env.dynamics import QuadParams
 from formation_env.formation import LeaderPath, formation_offsets, make_path
 from formation_env.world import Bounds
 
-ACTION_TYPES = ("position", "thrust_torque")
+ACTION_TYPES = ("position", "thrust_torque", "apf_residual")
 # Agent step (s) when ctrl_dt is not given: a setpoint is held for 0.1 s; raw thrust and torques
 # need a faster loop to stabilise the attitude.
-DEFAULT_CTRL_DT = {"position": 0.1, "thrust_torque": 0.02}
+DEFAULT_CTRL_DT = {"position": 0.1, "thrust_torque": 0.02, "apf_residual": 0.1}
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,7 @@ class FormationConfig:
     num_obstacles_observed: int = 4
     action_type: str = "position"
     position_range: tuple[float, float] = (2.0, 1.0)  # m, largest setpoint offset in x/y and in z
+    residual_range: tuple[float, float] = (1.0, 0.5)  # m, largest apf_residual correction in x/y and in z
     sim_dt: float = 0.02  # s, RK4 step of the physics
     ctrl_dt: float | None = None  # s, agent step; default DEFAULT_CTRL_DT[action_type]
     episode_seconds: float = 35.0
@@ -165,9 +166,10 @@ class FormationConfig:
             raise ValueError(f"num_neighbors must be in [0, {self.num_agents - 1}], got {self.num_neighbors!r}")
         if int(self.num_obstacles_observed) != self.num_obstacles_observed or self.num_obstacles_observed < 0:
             raise ValueError(f"num_obstacles_observed must be a non-negative integer, got {self.num_obstacles_observed!r}")
-        pr = tuple(self.position_range)
-        if len(pr) != 2 or not all(np.isfinite(v) and v > 0 for v in pr):
-            raise ValueError(f"position_range must be two positive numbers (xy, z) in m, got {self.position_range!r}")
+        for name in ("position_range", "residual_range"):
+            pr = tuple(getattr(self, name))
+            if len(pr) != 2 or not all(np.isfinite(v) and v > 0 for v in pr):
+                raise ValueError(f"{name} must be two positive numbers (xy, z) in m, got {pr!r}")
         path = self.path  # raises on a bad path spec
         offsets = self.offsets()  # raises on a bad formation
         if self.num_agents > 1:
@@ -228,8 +230,9 @@ def from_dict(values: Mapping[str, Any]) -> FormationConfig:
     for key in ("formation", "start"):
         if key in v and not isinstance(v[key], str):
             v[key] = tuple(map(tuple, np.asarray(v[key], dtype=np.float64).tolist()))
-    if "position_range" in v:
-        v["position_range"] = tuple(float(x) for x in v["position_range"])
+    for key in ("position_range", "residual_range"):
+        if key in v:
+            v[key] = tuple(float(x) for x in v[key])
     return FormationConfig(**v).validate()
 
 

@@ -200,8 +200,8 @@ def step_response(axis: str, size: float = 1.0, t_end: float = 10.0, dt: float =
     n = int(round(t_end / dt))
     out = np.empty((n + 1, STATE_DIM))
     out[0] = s[0]
-    args = (kernels.CLOSED_LOOP, np.ones(1, dtype=bool), 1, kernels._NO_OBSTACLES, kernels._NO_MASK, 0.0,
-            params.as_array(), gains.as_array(), limits.as_array(params), dt, 1)
+    args = (kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(1, dtype=bool), 1, kernels._NO_OBSTACLES,
+            kernels._NO_MASK, 0.0, params.as_array(), gains.as_array(), limits.as_array(params), dt, 1)
     for i in range(n):
         kernels.advance(s, sp, *args)
         out[i + 1] = s[0]

@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
+from formation_env.guidance import apf_setpoint, lead_time
 from formation_env.observations import ObservationLayout, observe
-from formation_env.rewards import reward_terms, total
-from formation_env.world import crashed as crashed_test
+from formation_env.rewards import TERMS, weights_array
 
 METRICS = (
     "success", "obstacle_collisions", "agents_collided", "inter_agent_collisions", "crashes",
@@ -61,7 +61,7 @@ class FormationCore:
         self.offsets = c.offsets()
         self.start = c.start_positions()
         self.layout = ObservationLayout(c.neighbors_observed, int(c.num_obstacles_observed), c.sensing_radius)
-        self.action_dim = 3 if c.action_type == "position" else 4
+        self.action_dim = 4 if c.action_type == "thrust_torque" else 3
         self.dt = c.agent_dt
         self.max_steps = c.max_steps
         self._P = c.quad.as_array()
@@ -78,12 +78,27 @@ class FormationCore:
         self.alive = np.zeros((b, n), dtype=bool)
         self.steps = np.zeros(b, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * b
-        self._acc = {k: np.zeros(b) for k in ("sq_err", "err_n", "pairs", "ret")}
-        self._acc_agents = {k: np.zeros((b, n), dtype=bool) for k in ("obstacle", "agent", "crash")}
-        self._min_clear = np.full(b, np.inf)
+        # Per-environment episode accumulators, updated by kernels.assess: squared slot errors and
+        # their count, touching pairs, mean reward, least obstacle clearance; and the OR of the
+        # agents' end flags (bits: 1 obstacle, 2 agent, 4 crash, 8 out of bounds).
+        self._acc = (np.zeros(b), np.zeros(b), np.zeros(b), np.zeros(b), np.full(b, np.inf))
+        self._flags = np.zeros((b, n), dtype=np.int64)
+        self._W = weights_array(c.reward)
+        if c.action_type in ("position", "apf_residual"):
+            self._mode = kernels.POSITION
+            pxy, pz = c.position_range
+            self._scale, self._offset = np.array([pxy, pxy, pz, 0.0]), np.zeros(4)
+            rxy, rz = c.residual_range
+            self._residual = np.array([rxy, rxy, rz])
+            self._lead = lead_time(c.gains)
+        else:
+            self._mode = kernels.THRUST_TORQUE
+            half = 0.5 * c.limits.max_thrust(c.quad)
+            lim = c.limits
+            self._scale = np.array([half, lim.max_torque_xy, lim.max_torque_xy, lim.max_torque_z])
+            self._offset = np.array([half, 0.0, 0.0, 0.0])
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
-        self._cmd = np.zeros((b * n, 7))
         self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
 
     # ------------------------------------------------------------------ leader
@@ -145,14 +160,13 @@ class FormationCore:
         self.state[idx] = start
         self.alive[idx] = True
         self.steps[idx] = 0
-        for a in self._acc.values():
+        for a in self._acc[:4]:
             a[idx] = 0.0
-        for a in self._acc_agents.values():
-            a[idx] = False
-        self._min_clear[idx] = np.inf
+        self._acc[4][idx] = np.inf
+        self._flags[idx] = 0
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
-        obs, err, _, _ = self._sense(idx, self.alive[idx])
+        obs, err = self._sense(idx, self.alive[idx])
         self._last_err[idx] = err
         full = self._obs.copy()
         full[idx] = obs
@@ -174,81 +188,52 @@ class FormationCore:
                        self.config.altitude, self.obstacles[envs], self.obstacle_mask[envs], self.config.quad_radius)
 
     # -------------------------------------------------------------------- step
-    def commands(self, actions: NDArray) -> NDArray[np.float64]:
-        """Physical commands (B*N, 7) for normalised actions (B, N, A), clipped to [-1, 1]."""
-        a = np.clip(actions, -1.0, 1.0).reshape(-1, self.action_dim)
-        c = self.config
-        cmd = self._cmd
-        cmd[:] = 0.0
-        if c.action_type == "position":
-            pxy, pz = c.position_range
-            cmd[:, 0:3] = self.state.reshape(-1, 12)[:, 0:3] + a * np.array([pxy, pxy, pz])
-        else:
-            lim = c.limits
-            cmd[:, 0] = (a[:, 0] + 1.0) * 0.5 * lim.max_thrust(c.quad)
-            cmd[:, 1:3] = a[:, 1:3] * lim.max_torque_xy
-            cmd[:, 3] = a[:, 3] * lim.max_torque_z
-        return cmd
-
     def step(self, actions: NDArray) -> StepResult:
-        """Advance every environment by one agent step. ``actions`` (B, N, A) in [-1, 1]."""
+        """Advance every environment by one agent step. ``actions`` (B, N, A), clipped to [-1, 1]."""
         c = self.config
         b, n = self.num_envs, self.num_agents
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (b, n, self.action_dim):
             raise ValueError(f"actions must have shape {(b, n, self.action_dim)}, got {actions.shape}")
+        if c.action_type == "apf_residual":
+            # The paper's APF + PD setpoint from the observation the agents just had, corrected.
+            base = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead)
+            setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual
+            flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
+        else:
+            flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)
         active = self.alive.copy()
-        mode = kernels.CLOSED_LOOP if c.action_type == "position" else kernels.OPEN_LOOP
-        flat = self.state.reshape(b * n, 12)
+        flat_active = active.reshape(-1)
         min_clear, min_z = kernels.advance(
-            flat, self.commands(actions), mode, active.reshape(-1), n, self.obstacles, self.obstacle_mask,
-            c.quad_radius, self._P, self._K, self._L, c.sim_dt, c.substeps)
-        min_clear = min_clear.reshape(b, n)
-        min_z = min_z.reshape(b, n)
+            self.state.reshape(b * n, 12), flat_actions, self._mode, self._scale, self._offset, flat_active, n,
+            self.obstacles, self.obstacle_mask, c.quad_radius, self._P, self._K, self._L, c.sim_dt, c.substeps)
         self.steps += 1
-
-        # One pass senses (the agents that flew in this step), and measures slot errors and distances.
-        obs, slot_error, nearest, touching = self._sense(slice(None), active)
-        obstacle_collision = active & (min_clear < 0.0)
-        agent_collision = active & (nearest < 2.0 * c.quad_radius)
-        crash = active & (crashed_test(self.state, c.bounds.z[0]) | (min_z <= c.bounds.z[0]))
-        out = active & ~crash & ~self._inside()
-        terminated = obstacle_collision | agent_collision | crash | out
-        clearance = np.minimum(min_clear, nearest - 2.0 * c.quad_radius)
-
-        terms = reward_terms(c.reward, active, slot_error, obstacle_collision | agent_collision, crash | out,
-                             actions, clearance)
-        reward = total(terms)
+        low, high = self.layout._bounds
+        obs, slot_error, clearance, flags, terms, reward = kernels.assess(
+            self.state.reshape(b * n, 12), flat_active, self.leader(), self.offsets[:, :2], c.altitude,
+            self.obstacles, self.obstacle_mask, n, c.sensing_radius, self.layout.num_neighbors,
+            self.layout.num_obstacles, low, high, c.quad_radius, False, min_clear, min_z,
+            np.clip(actions, -1.0, 1.0).reshape(b * n, -1),
+            self._bounds, self._W, self._acc)
+        obs = obs.reshape(b, n, -1)
+        flags = flags.reshape(b, n)
+        terminated = flags != 0
+        self._flags |= flags
         self.alive &= ~terminated
         truncated = self.steps >= self.max_steps
         done = truncated | ~self.alive.any(axis=1)
-
-        # Episode metrics.
-        live = self.alive
-        self._last_err = np.where(live, slot_error, np.nan)
-        self._acc["sq_err"] += np.nansum(self._last_err**2, axis=1)
-        self._acc["err_n"] += live.sum(axis=1)
-        self._acc["pairs"] += touching.sum(axis=1)
-        self._acc["ret"] += reward.mean(axis=1)
-        self._acc_agents["obstacle"] |= obstacle_collision
-        self._acc_agents["agent"] |= agent_collision
-        self._acc_agents["crash"] |= crash | out
-        self._min_clear = np.minimum(self._min_clear, min_clear.min(axis=1))  # inf for agents that did not fly
+        slot_error = slot_error.reshape(b, n)
+        self._last_err = np.where(self.alive, slot_error, np.nan)
         at_goal = self.time() >= self.path.duration - 1e-9
         if at_goal.any():
             formed = _formation_error(self._last_err) < c.success_tolerance
-            newly = np.isinf(self._goal_time) & formed & at_goal & live.all(axis=1)
+            newly = np.isinf(self._goal_time) & formed & at_goal & self.alive.all(axis=1)
             self._goal_time[newly] = self.time()[newly]
-        self._obs = obs  # agents already out of the episode observe zeros (the kernel skips them)
-        return StepResult(obs, reward, terms, terminated, truncated, active, done, slot_error,
-                          clearance, obstacle_collision, agent_collision, crash, out)
-
-    def _inside(self) -> NDArray[np.bool_]:
-        """Whether each agent (B, N) is inside the bounds."""
-        p = self.state[..., 0:3]
-        b = self._bounds
-        return ((p[..., 0] >= b[0, 0]) & (p[..., 0] <= b[0, 1]) & (p[..., 1] >= b[1, 0]) & (p[..., 1] <= b[1, 1])
-                & (p[..., 2] >= b[2, 0]) & (p[..., 2] <= b[2, 1]))
+        self._obs = obs
+        terms = terms.reshape(b, n, len(TERMS))
+        return StepResult(obs, reward.reshape(b, n), {k: terms[..., i] for i, k in enumerate(TERMS)}, terminated,
+                          truncated, active, done, slot_error, clearance.reshape(b, n), (flags & 1) != 0,
+                          (flags & 2) != 0, (flags & 4) != 0, (flags & 8) != 0)
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:
@@ -259,22 +244,23 @@ class FormationCore:
         """
         c = self.config
         final = float(_formation_error(self._last_err[env : env + 1])[0])
-        collided = self._acc_agents["obstacle"][env] | self._acc_agents["agent"][env]
-        crashed = self._acc_agents["crash"][env]
+        sq, count, pairs, ret, min_clear = (a[env] for a in self._acc)
+        f = self._flags[env]
+        collided = (f & 3) != 0
+        crashed = (f & 12) != 0
         complete = self.path.duration == np.inf or self.time()[env] >= self.path.duration - 1e-9
         success = bool(not collided.any() and not crashed.any() and complete and final < c.success_tolerance)
-        n = self._acc["err_n"][env]
         return {
             "success": float(success),
-            "obstacle_collisions": float(self._acc_agents["obstacle"][env].sum()),
+            "obstacle_collisions": float(((f & 1) != 0).sum()),
             "agents_collided": float(collided.sum()),
-            "inter_agent_collisions": float(self._acc["pairs"][env]),
+            "inter_agent_collisions": float(pairs),
             "crashes": float(crashed.sum()),
-            "formation_rmse": float(np.sqrt(self._acc["sq_err"][env] / n)) if n else float("inf"),
+            "formation_rmse": float(np.sqrt(sq / count)) if count else float("inf"),
             "final_formation_error": final,
-            "min_obstacle_clearance": float(self._min_clear[env]),
+            "min_obstacle_clearance": float(min_clear),
             "time_to_goal": float(self._goal_time[env]),
-            "return": float(self._acc["ret"][env]),
+            "return": float(ret),
             "length": float(self.steps[env]),
         }
 

@@ -6,11 +6,18 @@ per agent. Each agent's update reads only its own row, so an agent's trajectory 
 on the batch it sits in (the serial and the threaded loop give the same bits). No fast-math:
 results are reproducible and match the numpy evaluation of the same equations to rounding.
 
-Two modes of command, per call:
+Three modes of command, per call, from the actions ``a`` (n, A):
 
-* ``OPEN_LOOP``: ``cmd[:, :4]`` are ``u1..u4``, held over the call (zero-order hold).
-* ``CLOSED_LOOP``: ``cmd`` is a setpoint ``[x, y, z, vx, vy, vz, psi]`` (earth frame); the PD
-  cascade is evaluated at every RK4 stage, a continuous-time controller with the setpoint held.
+* ``RAW``: ``a`` are ``u1..u4`` (N, N·m), held over the call (zero-order hold).
+* ``THRUST_TORQUE``: ``u = offset + clip(a, -1, 1) * scale``, held over the call.
+* ``POSITION``: the setpoint ``p0 + clip(a, -1, 1) * scale`` (earth frame, ``p0`` the position at the
+  start of the call, zero desired velocity and yaw); the PD cascade is evaluated at every RK4
+  stage, a continuous-time controller with the setpoint held.
+* ``SETPOINT``: ``a`` (n, 7) is the setpoint ``[x, y, z, vx, vy, vz, psi]`` itself, flown the same way.
+
+After the physics, :func:`assess` does the rest of an agent step in one pass per environment:
+sensing (the observation vectors), collision and crash tests, the reward terms of
+:func:`formation_env.rewards.reward_terms`, and the episode accumulators.
 """
 
 from __future__ import annotations
@@ -23,18 +30,22 @@ from numba import prange
 
 from formation_env.control import pd_law
 from formation_env.dynamics import accelerations
+from formation_env.rewards import reward_terms
 
-OPEN_LOOP = 0
-CLOSED_LOOP = 1
+RAW = 0
+THRUST_TORQUE = 1
+POSITION = 2
+SETPOINT = 3
 PARALLEL_THRESHOLD = 512  # agents per call from which the threaded loop pays for its start-up
 
 _acc = numba.njit(cache=True, inline="always")(accelerations)
 _pd = numba.njit(cache=True, inline="always")(pd_law)
+_reward_terms = numba.njit(cache=True, inline="always")(reward_terms)
 
 
 @numba.njit(cache=True, inline="always")
 def _rhs(s, mode, c, K, L, P):
-    if mode == CLOSED_LOOP:
+    if mode >= POSITION:
         u1, u2, u3, u4 = _pd(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
                              c[0], c[1], c[2], c[3], c[4], c[5], c[6], K, L, P[0], P[4])
     else:
@@ -84,14 +95,15 @@ def _serial_and_threaded(fn):
     return tuple(out)
 
 
-def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
              P, K, L, dt, substeps, min_clearance, min_z):
     """Advance every live agent by ``substeps`` RK4 steps of ``dt``, in place.
 
-    ``state`` (n, 12); ``cmd`` (n, 7); ``alive`` (n,); agent ``i`` lives in env
-    ``i // agents_per_env`` whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where
-    ``obstacle_mask[env]``. Writes the smallest horizontal surface clearance to any obstacle and the
-    lowest altitude seen at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
+    ``state`` (n, 12); ``actions`` (n, A) mapped to commands by ``mode``, ``scale`` and ``offset``
+    (see the module docstring); ``alive`` (n,); agent ``i`` lives in env ``i // agents_per_env``
+    whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where ``obstacle_mask[env]``.
+    Writes the smallest horizontal surface clearance to any obstacle and the lowest altitude seen
+    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
     """
     n = state.shape[0]
     m_obs = obstacles.shape[1]
@@ -99,9 +111,22 @@ def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, 
         if not alive[i]:
             continue
         env = i // agents_per_env
-        c = cmd[i]
         s = (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5],
              state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11])
+        if mode == POSITION:
+            c = (s[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+                 s[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+                 s[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2], 0.0, 0.0, 0.0, 0.0)
+        elif mode == THRUST_TORQUE:
+            c = (offset[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+                 offset[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+                 offset[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
+                 offset[3] + min(max(actions[i, 3], -1.0), 1.0) * scale[3], 0.0, 0.0, 0.0)
+        elif mode == SETPOINT:
+            c = (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], actions[i, 4], actions[i, 5],
+                 actions[i, 6])
+        else:
+            c = (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
         clear = np.inf
         low = np.inf
         for _ in range(substeps):
@@ -124,14 +149,14 @@ def _advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, 
 _advance_serial, _advance_threaded = _serial_and_threaded(_advance)
 
 
-def advance(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+def advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
             P, K, L, dt, substeps):
     """Dispatch to the serial or threaded loop; returns ``(min_clearance, min_z)``, each (n,)."""
     n = state.shape[0]
     min_clearance = np.full(n, np.inf)
     min_z = np.full(n, np.inf)
     fn = _advance_threaded if n >= PARALLEL_THRESHOLD else _advance_serial
-    fn(state, cmd, mode, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+    fn(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
        P, K, L, dt, substeps, min_clearance, min_z)
     return min_clearance, min_z
 
@@ -140,150 +165,209 @@ _NO_OBSTACLES = np.zeros((1, 0, 3))
 _NO_MASK = np.zeros((1, 0), dtype=np.bool_)
 _NO_GAINS = np.zeros(12)
 _NO_LIMITS = np.ones(5)
+_UNIT = np.ones(4)
+_ZERO = np.zeros(4)
 
 
 def rk4_open_loop(state, u, P, dt, substeps):
     """RK4 of eqs. 1-6 with ``u`` (n, 4) held, in place on ``state`` (n, 12)."""
     n = state.shape[0]
-    cmd = np.zeros((n, 7))
-    cmd[:, :4] = u
-    advance(state, cmd, OPEN_LOOP, np.ones(n, dtype=np.bool_), max(n, 1), _NO_OBSTACLES, _NO_MASK,
-            0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
+    advance(state, np.ascontiguousarray(u, dtype=np.float64), RAW, _UNIT, _ZERO, np.ones(n, dtype=np.bool_),
+            max(n, 1), _NO_OBSTACLES, _NO_MASK, 0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
 
 
-def _sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
-           num_neighbors, num_obstacles, low, high, out, slot_error, neighbor_dist, touching, quad_radius,
-           nb_d, nb_j, ob_d, ob_j):
-    """Observation vectors (the layout of :mod:`formation_env.observations`) for every agent, in place.
+def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+            num_neighbors, num_obstacles, low, high, quad_radius, sense_only, min_clear, min_z, actions, bounds,
+            W, out, slot_error, clearance, flags, terms, reward, acc_sq, acc_n, acc_pairs, acc_ret, acc_clear,
+            nb_d, nb_j, ob_d, ob_j):
+    """Observations and, unless ``sense_only``, the rest of an agent step, one environment per iteration.
 
-    ``state`` (n, 12) with agent ``i`` in env ``i // agents_per_env``; ``alive`` (n,) marks the
-    agents that are sensed; ``leader`` (B, 4) the virtual leaders' ``x, y, vx, vy``; ``offsets``
-    (N, 2) the slots' offsets, flown at ``altitude``; ``obstacles`` (B, M, 3) with
-    ``obstacle_mask`` (B, M). Writes ``out`` (n, D) float32, clipped to ``[low, high]``; and per agent
-    the slot error norm, the centre distance to the nearest other sensed agent (inf if none) and
-    the number of sensed agents of higher index whose surfaces touch (for pair counts). Agents not
-    sensed get zeros, an infinite slot error and no distances.
-    ``nb_d, nb_j, ob_d, ob_j`` are scratch rows (n, max(k, 1)) for the nearest-k insertion.
+    Inputs: ``state`` (n, 12) with agent ``i`` in env ``i // agents_per_env``; ``sensed`` (n,) the
+    agents that flew in the step (they are sensed, tested and rewarded); ``leader`` (B, 4) the
+    virtual leaders' ``x, y, vx, vy``; ``offsets`` (N, 2) the slots' offsets, flown at ``altitude``;
+    ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M); ``min_clear``, ``min_z`` (n,) from
+    :func:`advance`; ``actions`` (n, A); ``bounds`` (3, 2); ``W`` the reward weights.
+
+    Writes per agent: ``out`` (n, D) float32 observations clipped to ``[low, high]`` (zeros for
+    agents not sensed); ``slot_error`` (m, inf if not sensed); ``clearance`` to the nearest
+    obstacle or quadrotor surface (m); ``flags`` bits 1 obstacle collision, 2 agent collision,
+    4 crash (ground or flip), 8 out of bounds; ``terms`` (n, 5) and ``reward``. Adds to the
+    per-environment accumulators (B,): squared slot errors and their count over the agents still
+    flying, touching pairs, the mean reward, and the least obstacle clearance. ``nb_d, nb_j, ob_d,
+    ob_j`` are scratch rows (n, max(k, 1)) for the nearest-k insertion.
     """
     n = state.shape[0]
+    n_env = n // agents_per_env
     m_obs = obstacles.shape[1]
     k_nb = num_neighbors
     k_ob = num_obstacles
     base_nb = 16
     base_ob = 16 + 7 * k_nb
     contact = 2.0 * quad_radius
-    for i in prange(n):
-        env = i // agents_per_env
+    ground = bounds[2, 0]
+    for env in prange(n_env):
         first = env * agents_per_env
-        o = out[i]
-        slot = i - first
-        if not alive[i]:  # out of the episode: observes nothing
-            for c in range(o.shape[0]):
+        ret = 0.0
+        for i in range(first, first + agents_per_env):
+            o = out[i]
+            if not sensed[i]:  # out of the episode: observes nothing, earns nothing
+                for c in range(o.shape[0]):
+                    o[c] = 0.0
+                slot_error[i] = np.inf
+                clearance[i] = np.inf
+                flags[i] = 0
+                for c in range(5):
+                    terms[i, c] = 0.0
+                reward[i] = 0.0
+                continue
+            slot = i - first
+            px, py, pz = state[i, 0], state[i, 1], state[i, 2]
+            ex = leader[env, 0] + offsets[slot, 0] - px
+            ey = leader[env, 1] + offsets[slot, 1] - py
+            ez = altitude - pz
+            err = np.sqrt(ex * ex + ey * ey + ez * ez)
+            slot_error[i] = err
+            own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], leader[env, 2], leader[env, 3], 0.0,
+                   state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11], pz)
+            for c in range(16):
+                o[c] = min(max(own[c], low[c]), high[c])
+            for c in range(base_nb, o.shape[0]):
                 o[c] = 0.0
-            slot_error[i] = np.inf
-            neighbor_dist[i] = np.inf
-            touching[i] = 0
-            continue
-        px, py, pz = state[i, 0], state[i, 1], state[i, 2]
-        ex = leader[env, 0] + offsets[slot, 0] - px
-        ey = leader[env, 1] + offsets[slot, 1] - py
-        ez = altitude - pz
-        slot_error[i] = np.sqrt(ex * ex + ey * ey + ez * ez)
-        own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], leader[env, 2], leader[env, 3], 0.0,
-               state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11], pz)
-        for c in range(16):
-            v = own[c]
-            o[c] = min(max(v, low[c]), high[c])
-        for c in range(base_nb, o.shape[0]):
-            o[c] = 0.0
-        # Neighbours: the k_nb nearest sensed agents within range, by insertion (ties: lower index first).
-        best_d = nb_d[i]
-        best_j = nb_j[i]
-        best_d[:] = np.inf
-        best_j[:] = -1
-        nearest = np.inf
-        touch = 0
-        for j in range(first, first + agents_per_env):
-            if j == i or not alive[j]:
-                continue
-            dx = state[j, 0] - px
-            dy = state[j, 1] - py
-            dz = state[j, 2] - pz
-            d = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if d < nearest:
-                nearest = d
-            if j > i and d < contact:
-                touch += 1
-            if k_nb == 0 or d > sensing_radius or d >= best_d[k_nb - 1]:
-                continue
-            q = k_nb - 1
-            while q > 0 and best_d[q - 1] > d:
-                best_d[q] = best_d[q - 1]
-                best_j[q] = best_j[q - 1]
-                q -= 1
-            best_d[q] = d
-            best_j[q] = j
-        neighbor_dist[i] = nearest
-        touching[i] = touch
-        for q in range(k_nb):
-            j = best_j[q]
-            if j < 0:
-                break
-            c0 = base_nb + 7 * q
-            for c in range(3):
-                v = state[j, c] - state[i, c]
-                o[c0 + c] = min(max(v, low[c0 + c]), high[c0 + c])
-                v = state[j, 3 + c] - state[i, 3 + c]
-                o[c0 + 3 + c] = min(max(v, low[c0 + 3 + c]), high[c0 + 3 + c])
-            o[c0 + 6] = 1.0
-        # Obstacles whose surface is within range, nearest surface first.
-        if k_ob > 0:
-            best_s = ob_d[i]
-            best_o = ob_j[i]
-            best_s[:] = np.inf
-            best_o[:] = -1
-            for j in range(m_obs):
-                if not obstacle_mask[env, j]:
+            # Neighbours: the k_nb nearest sensed agents within range, by insertion (ties: lower index first).
+            best_d = nb_d[i]
+            best_j = nb_j[i]
+            best_d[:] = np.inf
+            best_j[:] = -1
+            nearest = np.inf
+            touch = 0
+            for j in range(first, first + agents_per_env):
+                if j == i or not sensed[j]:
                     continue
-                dx = obstacles[env, j, 0] - px
-                dy = obstacles[env, j, 1] - py
-                s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
-                if s > sensing_radius or s >= best_s[k_ob - 1]:
+                dx = state[j, 0] - px
+                dy = state[j, 1] - py
+                dz = state[j, 2] - pz
+                d = np.sqrt(dx * dx + dy * dy + dz * dz)
+                if d < nearest:
+                    nearest = d
+                if j > i and d < contact:
+                    touch += 1
+                if k_nb == 0 or d > sensing_radius or d >= best_d[k_nb - 1]:
                     continue
-                q = k_ob - 1
-                while q > 0 and best_s[q - 1] > s:
-                    best_s[q] = best_s[q - 1]
-                    best_o[q] = best_o[q - 1]
+                q = k_nb - 1
+                while q > 0 and best_d[q - 1] > d:
+                    best_d[q] = best_d[q - 1]
+                    best_j[q] = best_j[q - 1]
                     q -= 1
-                best_s[q] = s
-                best_o[q] = j
-            for q in range(k_ob):
-                j = best_o[q]
+                best_d[q] = d
+                best_j[q] = j
+            for q in range(k_nb):
+                j = best_j[q]
                 if j < 0:
                     break
-                c0 = base_ob + 4 * q
-                v = obstacles[env, j, 0] - px
-                o[c0] = min(max(v, low[c0]), high[c0])
-                v = obstacles[env, j, 1] - py
-                o[c0 + 1] = min(max(v, low[c0 + 1]), high[c0 + 1])
-                o[c0 + 2] = min(max(obstacles[env, j, 2], low[c0 + 2]), high[c0 + 2])
-                o[c0 + 3] = 1.0
+                c0 = base_nb + 7 * q
+                for c in range(3):
+                    o[c0 + c] = min(max(state[j, c] - state[i, c], low[c0 + c]), high[c0 + c])
+                    o[c0 + 3 + c] = min(max(state[j, 3 + c] - state[i, 3 + c], low[c0 + 3 + c]), high[c0 + 3 + c])
+                o[c0 + 6] = 1.0
+            # Obstacles whose surface is within range, nearest surface first.
+            if k_ob > 0:
+                best_s = ob_d[i]
+                best_o = ob_j[i]
+                best_s[:] = np.inf
+                best_o[:] = -1
+                for j in range(m_obs):
+                    if not obstacle_mask[env, j]:
+                        continue
+                    dx = obstacles[env, j, 0] - px
+                    dy = obstacles[env, j, 1] - py
+                    s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
+                    if s > sensing_radius or s >= best_s[k_ob - 1]:
+                        continue
+                    q = k_ob - 1
+                    while q > 0 and best_s[q - 1] > s:
+                        best_s[q] = best_s[q - 1]
+                        best_o[q] = best_o[q - 1]
+                        q -= 1
+                    best_s[q] = s
+                    best_o[q] = j
+                for q in range(k_ob):
+                    j = best_o[q]
+                    if j < 0:
+                        break
+                    c0 = base_ob + 4 * q
+                    o[c0] = min(max(obstacles[env, j, 0] - px, low[c0]), high[c0])
+                    o[c0 + 1] = min(max(obstacles[env, j, 1] - py, low[c0 + 1]), high[c0 + 1])
+                    o[c0 + 2] = min(max(obstacles[env, j, 2], low[c0 + 2]), high[c0 + 2])
+                    o[c0 + 3] = 1.0
+            if sense_only:
+                continue
+            # Collisions, crash, bounds.
+            f = 0
+            if min_clear[i] < 0.0:
+                f |= 1
+            if nearest < contact:
+                f |= 2
+            crash = (pz <= ground or min_z[i] <= ground or abs(state[i, 6]) >= np.pi / 2
+                     or abs(state[i, 7]) >= np.pi / 2)
+            if crash:
+                f |= 4
+            elif not (bounds[0, 0] <= px <= bounds[0, 1] and bounds[1, 0] <= py <= bounds[1, 1]
+                      and bounds[2, 0] <= pz <= bounds[2, 1]):
+                f |= 8
+            flags[i] = f
+            clear = min(min_clear[i], nearest - contact)
+            clearance[i] = clear
+            a_sq = 0.0
+            for c in range(actions.shape[1]):
+                a_sq += actions[i, c] * actions[i, c]
+            a_sq /= actions.shape[1]
+            t = _reward_terms(True, err, (f & 3) != 0, (f & 12) != 0, a_sq, clear, W)
+            total = t[0]
+            for c in range(5):
+                terms[i, c] = t[c]
+                if c > 0:
+                    total += t[c]
+            reward[i] = total
+            ret += total
+            # Accumulators of the environment's episode.
+            acc_pairs[env] += touch
+            if min_clear[i] < acc_clear[env]:
+                acc_clear[env] = min_clear[i]
+            if f == 0:
+                acc_sq[env] += err * err
+                acc_n[env] += 1.0
+        if not sense_only:
+            acc_ret[env] += ret / agents_per_env
 
 
-_sense_serial, _sense_threaded = _serial_and_threaded(_sense)
+_assess_serial, _assess_threaded = _serial_and_threaded(_assess)
 
 
-def sense(state, alive, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
-          num_neighbors, num_obstacles, low, high, quad_radius):
-    """Run :func:`_sense`; returns ``(obs (n, D) float32, slot_error, neighbor_dist, touching)``."""
+def assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
+           num_neighbors, num_obstacles, low, high, quad_radius, sense_only=True, min_clear=None, min_z=None,
+           actions=None, bounds=None, W=None, acc=None):
+    """Run :func:`_assess`; returns ``(obs (n, D) float32, slot_error, clearance, flags, terms (n, 5), reward)``.
+
+    ``acc``: the five per-environment accumulator arrays (sq, n, pairs, ret, clear), updated in place.
+    """
     n = state.shape[0]
     out = np.empty((n, low.shape[0]), dtype=np.float32)
     slot_error = np.empty(n)
-    neighbor_dist = np.empty(n)
-    touching = np.empty(n, dtype=np.int64)
+    clearance = np.empty(n)
+    flags = np.zeros(n, dtype=np.int64)
+    terms = np.zeros((n, 5))
+    reward = np.zeros(n)
+    if sense_only:
+        b = n // agents_per_env
+        min_clear = min_z = np.zeros(n)
+        actions = np.zeros((n, 1))
+        bounds = np.zeros((3, 2))
+        W = np.ones(7)
+        acc = tuple(np.zeros(b) for _ in range(5))
     kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
-    fn = _sense_threaded if n >= PARALLEL_THRESHOLD else _sense_serial
-    fn(state, alive, leader, offsets, float(altitude), obstacles, obstacle_mask, agents_per_env, float(sensing_radius),
-       int(num_neighbors), int(num_obstacles), low, high, out, slot_error, neighbor_dist, touching, float(quad_radius),
+    fn = _assess_threaded if n >= PARALLEL_THRESHOLD else _assess_serial
+    fn(state, sensed, leader, offsets, float(altitude), obstacles, obstacle_mask, agents_per_env,
+       float(sensing_radius), int(num_neighbors), int(num_obstacles), low, high, float(quad_radius), bool(sense_only),
+       min_clear, min_z, actions, bounds, W, out, slot_error, clearance, flags, terms, reward, *acc,
        np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)), np.empty((n, ko), dtype=np.int64))
-    return out, slot_error, neighbor_dist, touching
+    return out, slot_error, clearance, flags, terms, reward

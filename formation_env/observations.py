@@ -97,30 +97,29 @@ class ObservationLayout:
 def observe(
     layout: ObservationLayout,
     state: NDArray,
-    alive: NDArray,
+    sensed: NDArray,
     leader: NDArray,
     offsets: NDArray,
     altitude: float,
     obstacles: NDArray,
     obstacle_mask: NDArray,
     quad_radius: float = 0.0,
-) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """Observations (B, N, D) float32 for every agent, plus what the same pass measures.
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """Observations (B, N, D) float32 and slot errors (B, N) in m.
 
-    ``state`` (B, N, 12); ``alive`` (B, N): the agents that are sensed (and count for the distances);
-    ``leader`` (B, 4): each virtual leader's ``x, y, vx, vy``; ``offsets`` (N, 2): the slots'
-    offsets, flown at ``altitude`` (m); ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M).
-    Also returns, each (B, N): the slot error norm (m), the centre distance to the nearest other
-    sensed agent (m, inf if none), and the number of sensed agents of higher index within
-    ``2 quad_radius`` (the touching pairs). Compiled in :func:`formation_env.kernels.sense`.
+    ``state`` (B, N, 12); ``sensed`` (B, N): the agents that are observed (the others get zeros and
+    are not seen by anyone); ``leader`` (B, 4): each virtual leader's ``x, y, vx, vy``; ``offsets``
+    (N, 2): the slots' offsets, flown at ``altitude`` (m); ``obstacles`` (B, M, 3) with
+    ``obstacle_mask`` (B, M). Compiled in :func:`formation_env.kernels.assess`, which the core's
+    step also uses (with the collision tests and rewards in the same pass).
     """
     from formation_env import kernels
 
     b, n, _ = state.shape
     low, high = layout._bounds
-    obs, err, nn, touch = kernels.sense(
-        np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(alive).reshape(-1),
+    obs, err, *_ = kernels.assess(
+        np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(sensed).reshape(-1),
         np.ascontiguousarray(leader, dtype=np.float64), np.ascontiguousarray(offsets[:, :2], dtype=np.float64),
-        altitude, obstacles, obstacle_mask, n, layout.sensing_radius, layout.num_neighbors, layout.num_obstacles,
-        low, high, quad_radius)
-    return obs.reshape(b, n, -1), err.reshape(b, n), nn.reshape(b, n), touch.reshape(b, n)
+        altitude, np.ascontiguousarray(obstacles), np.ascontiguousarray(obstacle_mask), n, layout.sensing_radius,
+        layout.num_neighbors, layout.num_obstacles, low, high, quad_radius)
+    return obs.reshape(b, n, -1), err.reshape(b, n)

@@ -17,33 +17,25 @@ the episode early. An agent that is no longer in the episode gets zero for every
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from formation_env.config import RewardWeights
 
 TERMS = ("formation", "collision", "crash", "effort", "proximity")
 
 
-def reward_terms(
-    w: RewardWeights,
-    active: NDArray,
-    slot_error: NDArray,
-    collided: NDArray,
-    crashed: NDArray,
-    action: NDArray,
-    clearance: NDArray,
-) -> dict[str, NDArray[np.float64]]:
-    """Each term (B, N). ``active``: agents that were in the episode during this step."""
-    act = active.astype(np.float64)
-    return {
-        "formation": act * w.formation * np.exp(-slot_error / w.formation_scale),
-        "collision": -w.collision * (collided & active),
-        "crash": -w.crash * (crashed & active),
-        "effort": -act * w.effort * np.mean(np.square(action), axis=-1),
-        "proximity": -act * w.proximity * np.clip(1.0 - clearance / w.safety_margin, 0.0, 1.0),
-    }
+def weights_array(w: RewardWeights) -> np.ndarray:
+    """``[formation, formation_scale, collision, crash, effort, proximity, safety_margin]``."""
+    return np.array([w.formation, w.formation_scale, w.collision, w.crash, w.effort, w.proximity, w.safety_margin])
 
 
-def total(terms: dict[str, NDArray]) -> NDArray[np.float64]:
-    """The reward: the sum of the terms, in TERMS order (so the float sum is reproducible)."""
-    return sum((terms[k] for k in TERMS[1:]), terms[TERMS[0]].copy())
+def reward_terms(active, slot_error, collided, crashed, action_sq, clearance, w):
+    """The terms of TERMS, elementwise (numpy arrays or, compiled, scalars); their sum, in TERMS
+    order, is the reward. ``active``: the agent flew during this step; ``action_sq``: the mean
+    squared normalised action; ``w``: :func:`weights_array`."""
+    act = 1.0 * active
+    formation = act * w[0] * np.exp(-slot_error / w[1])
+    collision = -w[2] * (act * collided)
+    crash = -w[3] * (act * crashed)
+    effort = -act * w[4] * action_sq
+    proximity = -act * w[5] * np.minimum(np.maximum(1.0 - clearance / w[6], 0.0), 1.0)
+    return formation, collision, crash, effort, proximity

@@ -17,8 +17,8 @@ def closed_loop(s0, setpoint, t_end, dt=0.02, gains=G, limits=L):
     sp = np.zeros((1, 7))
     sp[0, : len(setpoint)] = setpoint
     k = int(round(t_end / dt))
-    kernels.advance(s, sp, kernels.CLOSED_LOOP, np.ones(1, bool), 1, kernels._NO_OBSTACLES, kernels._NO_MASK, 0.0,
-                    P.as_array(), gains.as_array(), limits.as_array(P), dt, k)
+    kernels.advance(s, sp, kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(1, bool), 1, kernels._NO_OBSTACLES,
+                    kernels._NO_MASK, 0.0, P.as_array(), gains.as_array(), limits.as_array(P), dt, k)
     return s[0]
 
 

@@ -206,7 +206,7 @@ def test_bad_actions_raise_clear_errors(actions, error, match):
     (dict(num_agent=3), TypeError, r"unknown config key\(s\) \['num_agent'\]; valid keys: .*num_agents"),
     (dict(obstacles=[(-1.93, 0.0, 0.3)]), ValueError, "overlaps the start position of quad_0"),
     (dict(ctrl_dt=0.05, sim_dt=0.02), ValueError, "whole multiple of sim_dt"),
-    (dict(action_type="velocity"), ValueError, r"unknown action_type 'velocity'; valid: \['position', 'thrust_torque'\]"),
+    (dict(action_type="velocity"), ValueError, r"unknown action_type 'velocity'; valid: \[.position., .thrust_torque., .apf_residual.\]"),
     (dict(num_agents=0), ValueError, "num_agents must be a positive integer"),
     (dict(formation="star"), ValueError, "unknown formation 'star'"),
     (dict(formation_spacing=0.2), ValueError, "closer than two quadrotor radii"),

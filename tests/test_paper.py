@@ -72,3 +72,24 @@ def test_halving_the_physics_step_changes_apf_trajectories_by_under_1_cm():
         pa, pb = ea["trajectory"]["positions"], eb["trajectory"]["positions"]
         assert pa.shape == pb.shape
         assert np.abs(pa - pb).max() < 0.01
+
+
+def test_apf_residual_with_zero_correction_is_the_paper_policy():
+    """The env's APF base of ``apf_residual`` and the APFPDPolicy baseline are one function."""
+    pos = make_config("paper_obstacle")
+    res = make_config("paper_obstacle", action_type="apf_residual")
+    a = run_episodes(APFPDPolicy(pos), pos, range(3), record=True)
+
+    class Zero:
+        def act(self, obs):
+            return np.zeros(obs.shape[:-1] + (3,), dtype=np.float32)
+
+    b = run_episodes(Zero(), res, range(3), record=True)
+    for ea, eb in zip(a, b):
+        # Equal but for the float32 rounding of the baseline's position action.
+        assert np.abs(ea["trajectory"]["positions"] - eb["trajectory"]["positions"]).max() < 1e-4
+    from formation_env.core import FormationCore
+
+    core = FormationCore(res, 2)
+    o = core.reset(seeds=[0, 1])
+    assert np.all(APFPDPolicy(res).act(o) == 0)

@@ -8,14 +8,26 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from formation_env.scenarios import paper, paths
+from formation_env.scenarios import paper, paths, suite
+from formation_env.scenarios.suite import EVAL_SEED_BASE
 
 _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_open": paper.paper_open,
     "paper_obstacle": paper.paper_obstacle,
     "circle": paths.circle,
     "waypoints": paths.waypoints,
+    "forest": suite.forest,
+    "forest_dense": suite.forest_dense,
+    "forest_6": suite.forest_6,
+    "wall": suite.wall,
+    "u_trap": suite.u_trap,
+    "narrow_gap": suite.narrow_gap,
+    "v_forest": suite.v_forest,
+    "train_mix": suite.train_mix,
 }
+# The benchmark suite: the scenarios reference scores are published for.
+SUITE = ("paper_obstacle", "forest", "forest_dense", "forest_6", "wall", "u_trap", "narrow_gap", "v_forest",
+         "circle", "waypoints")
 
 
 def scenario_names() -> list[str]:

@@ -1,0 +1,155 @@
+"""The benchmark suite beyond the paper: obstacle fields, a narrow gap, APF's local minima,
+other paths and formation shapes, 3 and 6 agents.
+
+Procedural layouts are drawn at every reset from the environment's own generator, so a seed
+fixes the layout: training uses seeds below :data:`EVAL_SEED_BASE`, evaluation seeds from it up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below.
+EVAL_SEED_BASE = 10_000
+
+
+def _row(x0: float, y0: float, x1: float, y1: float, radius: float, spacing: float) -> tuple:
+    """Cylinders of ``radius`` every ``spacing`` m from (x0, y0) to (x1, y1): a wall when spacing < 2 radius."""
+    length = float(np.hypot(x1 - x0, y1 - y0))
+    k = max(int(np.ceil(length / spacing)), 1)
+    t = np.linspace(0.0, 1.0, k + 1)
+    return tuple((float(x0 + s * (x1 - x0)), float(y0 + s * (y1 - y0)), float(radius)) for s in t)
+
+
+# A wall across the path, 5 m long: the straight line to every slot runs into it (APF's local minimum).
+WALL = _row(6.0, -2.5, 6.0, 2.5, 0.3, 0.45)
+# A U open toward the formation, 3 m wide and 2 m deep: the formation flies into the cup.
+U_TRAP = _row(5.0, -1.5, 7.0, -1.5, 0.3, 0.45)[:-1] + _row(7.0, -1.5, 7.0, 1.5, 0.3, 0.45) \
+    + _row(7.0, 1.5, 5.0, 1.5, 0.3, 0.45)[1:]
+# Two walls leaving a 1.3 m gap (surface to surface) on the path: the triangle must squeeze through.
+NARROW_GAP = _row(6.0, 0.95, 6.0, 4.5, 0.3, 0.45) + _row(6.0, -0.95, 6.0, -4.5, 0.3, 0.45)
+
+
+@dataclass(frozen=True)
+class ObstacleField:
+    """Random cylinders in a rectangle, drawn per reset: ``count`` and ``radius`` ranges (uniform),
+    at least ``gap`` m between surfaces, none within ``keep_clear`` m of the ``clear_points``
+    (start positions, the destination slots)."""
+
+    region: tuple[float, float, float, float] = (2.5, 9.5, -3.0, 3.0)  # x0, x1, y0, y1 (m)
+    count: tuple[int, int] = (4, 8)
+    radius: tuple[float, float] = (0.2, 0.45)
+    gap: float = 0.6
+    keep_clear: float = 1.0
+    clear_points: tuple = ()
+    tries: int = 200
+
+    @property
+    def max_count(self) -> int:
+        return int(self.count[1])
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        x0, x1, y0, y1 = self.region
+        n = int(rng.integers(self.count[0], self.count[1] + 1))
+        pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+        out: list[tuple[float, float, float]] = []
+        for _ in range(self.tries):
+            if len(out) == n:
+                break
+            x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
+            r = rng.uniform(*self.radius)
+            if len(pts) and np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)) < r + self.keep_clear:
+                continue
+            if any(np.hypot(ox - x, oy - y) < r + orad + self.gap for ox, oy, orad in out):
+                continue
+            out.append((x, y, r))
+        return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _clear_points(n: int, formation: str, spacing: float) -> tuple:
+    """Start positions and destination slots of a straight-line flight from (0, 0) to (12, 0)."""
+    from formation_env.config import FormationConfig
+
+    cfg = FormationConfig(num_agents=n, formation=formation, formation_spacing=spacing)
+    dest = cfg.path.position(cfg.path.duration) + cfg.offsets()[:, :2]
+    return tuple(map(tuple, np.concatenate([cfg.start_positions()[:, :2], dest]).tolist()))
+
+
+def _field(n=3, formation="triangle", spacing=1.5, **kw) -> ObstacleField:
+    return ObstacleField(clear_points=_clear_points(n, formation, spacing), **kw)
+
+
+def _base(**kw: Any) -> dict[str, Any]:
+    base = dict(num_agents=3, formation="triangle", formation_spacing=1.5, leader_path="line", leader_speed=0.5,
+                episode_seconds=35.0)
+    base.update(kw)
+    return base
+
+
+def forest() -> dict[str, Any]:
+    """4-8 cylinders of 0.2-0.45 m radius across the path, a new layout every episode."""
+    f = _field()
+    return _base(obstacles=f, max_obstacles=f.max_count)
+
+
+def forest_dense() -> dict[str, Any]:
+    """8-14 cylinders, 0.45 m apart at least: gaps the triangle cannot keep its shape through."""
+    f = _field(count=(8, 14), gap=0.45)
+    return _base(obstacles=f, max_obstacles=f.max_count)
+
+
+def forest_6() -> dict[str, Any]:
+    """Six quadrotors in a triangle of three rows through a field of 4-8 cylinders."""
+    f = _field(n=6, formation="triangle", spacing=1.2, region=(3.0, 9.5, -3.5, 3.5))
+    return _base(num_agents=6, formation="triangle", formation_spacing=1.2, obstacles=f, max_obstacles=f.max_count)
+
+
+def wall() -> dict[str, Any]:
+    """A 5 m wall across the path at x = 6 m: a local minimum of the potential field."""
+    return _base(obstacles=WALL)
+
+
+def u_trap() -> dict[str, Any]:
+    """A U of cylinders open toward the formation: the classic trap of potential fields."""
+    return _base(obstacles=U_TRAP)
+
+
+def narrow_gap() -> dict[str, Any]:
+    """Two walls leaving a 1.3 m gap on the path."""
+    return _base(obstacles=NARROW_GAP)
+
+
+def v_forest() -> dict[str, Any]:
+    """Five quadrotors in a V along the waypoint zigzag, through a field of 3-6 cylinders."""
+    f = ObstacleField(region=(2.0, 10.0, -2.5, 2.5), count=(3, 6),
+                      clear_points=_clear_points(5, "v", 1.2) + ((4.0, 2.0), (8.0, -2.0)))
+    return _base(num_agents=5, formation="v", formation_spacing=1.2, leader_path="zigzag", obstacles=f,
+                 max_obstacles=f.max_count, episode_seconds=45.0)
+
+
+@dataclass(frozen=True)
+class Mixture:
+    """One of several layouts per reset, for training across the suite: ``layouts`` holds static
+    obstacle tuples or ObstacleFields."""
+
+    layouts: tuple
+
+    @property
+    def max_count(self) -> int:
+        return max(l.max_count if isinstance(l, ObstacleField) else len(l) for l in self.layouts)
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        pick = self.layouts[int(rng.integers(len(self.layouts)))]
+        return pick(rng) if isinstance(pick, ObstacleField) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
+
+
+def train_mix() -> dict[str, Any]:
+    """For training: each episode one of the paper's layout, a forest, a dense forest, the wall,
+    the U or the narrow gap (three quadrotors, the paper's flight)."""
+    from formation_env.scenarios.paper import PAPER_OBSTACLES
+
+    m = Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP))
+    return _base(obstacles=m, max_obstacles=m.max_count)
