@@ -104,5 +104,5 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
     if name.endswith(".zip"):
         from baselines.sb3_policy import SB3Policy
 
-        return SB3Policy(name, env_or_config)
+        return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
     raise ValueError(f"unknown policy {name!r}; valid: 'apf', 'pd', 'random' or the path of a saved SB3 model (.zip)")

@@ -160,6 +160,10 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
     """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``."""
     from baselines.common import make_policy
 
+    if policy_name.endswith(".zip"):  # a saved model brings the settings its spaces depend on
+        from baselines.sb3_policy import load_meta
+
+        overrides = {**load_meta(policy_name)["env"], **overrides}
     cfg = make_config(scenario, **overrides)
     policy = make_policy(policy_name, cfg, seed=seed)
     eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress)

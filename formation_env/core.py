@@ -77,6 +77,10 @@ class FormationCore:
         self.state = np.zeros((b, n, 12))
         self.alive = np.zeros((b, n), dtype=bool)
         self.steps = np.zeros(b, dtype=np.int64)
+        self._leader_table = self.leader(np.arange(self.max_steps + 1) * self.dt)
+        # The first agent step at which the leader has reached its destination (never, for a closed path).
+        d = self.path.duration
+        self._goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
         self.rngs: list[np.random.Generator | None] = [None] * b
         # Per-environment episode accumulators, updated by kernels.assess: squared slot errors and
         # their count, touching pairs, mean reward, least obstacle clearance; and the OR of the
@@ -174,8 +178,11 @@ class FormationCore:
         return full
 
     def leader(self, t: NDArray | None = None) -> NDArray[np.float64]:
-        """The virtual leaders' ``x, y, vx, vy`` (B, 4) at times ``t`` (B,) (default: now)."""
-        lp, lv = self.path.sample(self.time() if t is None else t)
+        """The virtual leaders' ``x, y, vx, vy`` (B, 4) at times ``t`` (B,) (default: now, from the
+        table of the path at every agent step, which the constructor samples once)."""
+        if t is None:
+            return self._leader_table[self.steps]
+        lp, lv = self.path.sample(t)
         return np.concatenate([lp, lv], axis=-1)
 
     def observe(self) -> NDArray[np.float32]:
@@ -184,7 +191,7 @@ class FormationCore:
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
-        return observe(self.layout, self.state[envs], sensed, self.leader(self.time()[envs]), self.offsets,
+        return observe(self.layout, self.state[envs], sensed, self._leader_table[self.steps[envs]], self.offsets,
                        self.config.altitude, self.obstacles[envs], self.obstacle_mask[envs], self.config.quad_radius)
 
     # -------------------------------------------------------------------- step
@@ -212,8 +219,7 @@ class FormationCore:
         obs, slot_error, clearance, flags, terms, reward = kernels.assess(
             self.state.reshape(b * n, 12), flat_active, self.leader(), self.offsets[:, :2], c.altitude,
             self.obstacles, self.obstacle_mask, n, c.sensing_radius, self.layout.num_neighbors,
-            self.layout.num_obstacles, low, high, c.quad_radius, False, min_clear, min_z,
-            np.clip(actions, -1.0, 1.0).reshape(b * n, -1),
+            self.layout.num_obstacles, low, high, c.quad_radius, False, min_clear, min_z, actions.reshape(b * n, -1),
             self._bounds, self._W, self._acc)
         obs = obs.reshape(b, n, -1)
         flags = flags.reshape(b, n)
@@ -224,10 +230,10 @@ class FormationCore:
         done = truncated | ~self.alive.any(axis=1)
         slot_error = slot_error.reshape(b, n)
         self._last_err = np.where(self.alive, slot_error, np.nan)
-        at_goal = self.time() >= self.path.duration - 1e-9
-        if at_goal.any():
+        waiting = (self.steps >= self._goal_step) & np.isinf(self._goal_time)  # leader arrived, not yet formed
+        if waiting.any():
             formed = _formation_error(self._last_err) < c.success_tolerance
-            newly = np.isinf(self._goal_time) & formed & at_goal & self.alive.all(axis=1)
+            newly = waiting & formed & self.alive.all(axis=1)
             self._goal_time[newly] = self.time()[newly]
         self._obs = obs
         terms = terms.reshape(b, n, len(TERMS))

@@ -18,15 +18,14 @@ RENDER_MODES = ("human", "rgb_array")
 
 
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
-    """One agent's action as a float array of shape (dim,); raises on a wrong shape or non-finite values."""
+    """One agent's action as a float array of shape (dim,); raises on a wrong shape (the caller
+    checks for NaN and inf, once for all agents)."""
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
         raise TypeError(f"action for {agent} must be a numeric array of shape ({dim},), got {action!r}") from None
     if a.shape != (dim,):
         raise ValueError(f"action for {agent} must have shape ({dim},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action for {agent} contains NaN or infinite values: {a.tolist()}")
     return a
 
 
@@ -183,6 +182,10 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
         batch = np.zeros((1, self.num_agents_total, dim))
         for a in self.agents:  # actions for agents whose episode has ended are ignored
             batch[0, self._index[a]] = check_action(a, actions[a], dim)
+        if not np.isfinite(batch).all():  # name the agent
+            for a in self.agents:
+                if not np.isfinite(batch[0, self._index[a]]).all():
+                    raise ValueError(f"action for {a} contains NaN or infinite values: {batch[0, self._index[a]].tolist()}")
         r = self.core.step(batch)
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}

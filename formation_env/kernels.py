@@ -186,7 +186,8 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
     agents that flew in the step (they are sensed, tested and rewarded); ``leader`` (B, 4) the
     virtual leaders' ``x, y, vx, vy``; ``offsets`` (N, 2) the slots' offsets, flown at ``altitude``;
     ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M); ``min_clear``, ``min_z`` (n,) from
-    :func:`advance`; ``actions`` (n, A); ``bounds`` (3, 2); ``W`` the reward weights.
+    :func:`advance`; ``actions`` (n, A) the agents' own (clipped here for the effort term);
+    ``bounds`` (3, 2); ``W`` the reward weights.
 
     Writes per agent: ``out`` (n, D) float32 observations clipped to ``[low, high]`` (zeros for
     agents not sensed); ``slot_error`` (m, inf if not sensed); ``clearance`` to the nearest
@@ -319,7 +320,8 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
             clearance[i] = clear
             a_sq = 0.0
             for c in range(actions.shape[1]):
-                a_sq += actions[i, c] * actions[i, c]
+                a = min(max(actions[i, c], -1.0), 1.0)
+                a_sq += a * a
             a_sq /= actions.shape[1]
             t = _reward_terms(True, err, (f & 3) != 0, (f & 12) != 0, a_sq, clear, W)
             total = t[0]

@@ -1,0 +1,52 @@
+"""The benchmark suite: seeded layouts, separated seeds, and APF's local minima."""
+
+import numpy as np
+import pytest
+
+import formation_env
+from baselines.evaluate import run_episodes
+from baselines import APFPDPolicy
+from formation_env.core import FormationCore
+from formation_env.scenarios import EVAL_SEED_BASE, SUITE, scenario_names
+from formation_env.scenarios.suite import ObstacleField
+
+
+def test_suite_scenarios_are_registered():
+    assert set(SUITE) <= set(scenario_names())
+    for name in SUITE:
+        cfg = formation_env.make_config(name)
+        assert cfg.scenario == name and cfg.num_agents in (3, 4, 5, 6)
+    assert {formation_env.make_config(s).num_agents for s in SUITE} >= {3, 6}
+
+
+@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix"])
+def test_generated_layouts_follow_the_seed_and_keep_starts_clear(name):
+    cfg = formation_env.make_config(name)
+    core = FormationCore(cfg, 6)
+    core.reset(seeds=[1, 2, 3, 1, 2, 3])
+    a = [core.obstacles[e][core.obstacle_mask[e]] for e in range(6)]
+    assert all(np.array_equal(a[i], a[i + 3]) for i in range(3))  # same seed, same layout
+    assert not np.array_equal(a[0], a[1])
+    starts = cfg.start_positions()[:, :2]
+    for obs in a:
+        assert len(obs) >= 1
+        d = np.linalg.norm(starts[:, None] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
+        assert d.min() > cfg.quad_radius + cfg.start_noise
+
+
+def test_obstacle_field_respects_counts_radii_and_gaps():
+    f = ObstacleField(count=(5, 9), radius=(0.2, 0.4), gap=0.5)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        o = f(rng)
+        assert 5 <= len(o) <= 9 and np.all((o[:, 2] >= 0.2) & (o[:, 2] <= 0.4))
+        d = np.linalg.norm(o[:, None, :2] - o[None, :, :2], axis=-1) - o[:, None, 2] - o[None, :, 2]
+        assert (d + np.eye(len(o)) * 9).min() >= 0.5
+
+
+def test_apf_is_stuck_in_its_local_minima():
+    """The wall and the U trap stop the paper's policy: no success on any evaluation seed."""
+    for name in ("wall", "u_trap"):
+        cfg = formation_env.make_config(name)
+        eps = run_episodes(APFPDPolicy(cfg), cfg, range(EVAL_SEED_BASE, EVAL_SEED_BASE + 10))
+        assert all(e["success"] == 0.0 and e["final_formation_error"] > 1.0 for e in eps), name
