@@ -50,7 +50,8 @@ def git_commit() -> str:
 
 
 def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios: Sequence[str],
-                   env_settings: dict[str, Any], checkpoint_every: int, num_slots: int, history: list, venv):
+                   env_settings: dict[str, Any], checkpoint_every: int, num_slots: int, history: list, venv,
+                   max_seconds: float = 0.0):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     from baselines.sb3_policy import SB3Policy
@@ -85,7 +86,20 @@ def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios
                 f"{s} success {row[s]['success']:.2f} collided {row[s]['agents_collided']:.2f}" for s in eval_scenarios),
                 file=sys.stderr, flush=True)
 
+    class WallClock(BaseCallback):
+        """Stops training once ``max_seconds`` of wall time have passed (the model is still saved)."""
+
+        def __init__(self, max_seconds: float):
+            super().__init__()
+            self.max_seconds = max_seconds
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.t0 < self.max_seconds
+
     cbs = [EvalMetrics()]
+    if max_seconds:
+        cbs.append(WallClock(max_seconds))
     if checkpoint_every:
         cbs.append(CheckpointCallback(save_freq=max(checkpoint_every // num_slots, 1),
                                       save_path=os.path.join(out, "checkpoints"), name_prefix="model"))
@@ -95,7 +109,8 @@ def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios
 def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32, seed: int = 0,
           eval_every: int = 0, eval_episodes: int = 20, eval_scenarios: Sequence[str] = (),
           checkpoint_every: int = 0, threads: int = 1, progress: bool = True, env_overrides: dict | None = None,
-          hyper: dict | None = None, command: str = "") -> dict[str, Any]:
+          hyper: dict | None = None, command: str = "", reward: dict | None = None,
+          max_minutes: float = 0.0) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -108,14 +123,16 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     os.makedirs(out, exist_ok=True)
     env_settings = {**ENV_DEFAULTS, **(env_overrides or {})}
     cfg = make_config(scenario, **env_settings)
-    venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **env_settings)), gamma=DEFAULTS[algo]["gamma"])
+    # Training may shape the reward; evaluation always scores with the env's default reward.
+    train_settings = {**env_settings, **({"reward": reward} if reward else {})}
+    venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **train_settings)), gamma=DEFAULTS[algo]["gamma"])
     venv.seed(seed)
     params = {**DEFAULTS[algo], **(hyper or {})}
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=os.path.join(out, "tb"), **params)
     history: list = []
     cbs = make_callbacks(out, eval_every, eval_episodes, eval_scenarios, env_settings, checkpoint_every,
-                         venv.num_envs, history, venv)
+                         venv.num_envs, history, venv, 60.0 * max_minutes)
     t0 = time.perf_counter()
     model.learn(timesteps, callback=cbs, progress_bar=progress, tb_log_name=algo)
     wall = time.perf_counter() - t0
@@ -126,9 +143,10 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     np.savez(norm_path(path), mean=venv.obs_rms.mean, var=venv.obs_rms.var)
     meta = {
         "algo": algo, "scenario": scenario, "timesteps": int(model.num_timesteps), "seed": seed, "num_envs": num_envs,
-        "slots": venv.num_envs, "threads": threads, "training_seconds": wall,
+        "slots": venv.num_envs, "threads": threads, "training_seconds": wall, "max_minutes": max_minutes,
         "env": {k: v for k, v in to_dict(cfg).items() if k in env_settings or k in ("ctrl_dt", "sim_dt")},
-        "hyperparameters": params, "config": to_dict(cfg), "command": command, "commit": git_commit(),
+        "hyperparameters": params, "training_reward": reward or {}, "config": to_dict(cfg), "command": command,
+        "commit": git_commit(),
         "eval_history": history,
     }
     with open(os.path.join(out, "model.json"), "w") as f:
@@ -154,16 +172,27 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="comma-separated scenarios to evaluate on")
     ap.add_argument("--checkpoint-every", type=int, default=1_000_000, help="steps between checkpoints (0: none)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (fixed for reproducibility)")
+    ap.add_argument("--max-minutes", type=float, default=0.0,
+                    help="stop (and save) after this much wall time, whatever --timesteps says (0: no limit)")
+    ap.add_argument("--reward", default="", metavar="K=V,...",
+                    help="reward weights for training only, e.g. formation_scale=0.3,collision=30")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     scen = [s for s in args.eval_scenarios.split(",") if s]
     for s in [args.scenario, *scen]:
         if s not in scenario_names():
             ap.error(f"unknown scenario {s!r}; valid: {scenario_names()}")
+    try:
+        reward = {k: float(v) for k, v in (kv.split("=") for kv in args.reward.split(",") if kv)}
+    except ValueError:
+        ap.error(f"--reward must be KEY=VALUE pairs separated by commas, got {args.reward!r}")
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
-    train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
-          args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
-          {"action_type": args.action_type}, command=command)
+    try:
+        train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
+              args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
+              {"action_type": args.action_type}, command=command, reward=reward, max_minutes=args.max_minutes)
+    except (TypeError, ValueError) as e:
+        ap.error(str(e))
     return 0
 
 

@@ -204,8 +204,10 @@ class FormationCore:
             raise ValueError(f"actions must have shape {(b, n, self.action_dim)}, got {actions.shape}")
         if c.action_type == "apf_residual":
             # The paper's APF + PD setpoint from the observation the agents just had, corrected.
-            base = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead)
-            setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual
+            # The correction acts where the AP search runs (a repulsor near); elsewhere the setpoint is
+            # the baseline's, so that the formation's precision at its slots is the baseline's too.
+            base, near = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead, with_active=True)
+            setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual * near[..., None]
             flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
         else:
             flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)

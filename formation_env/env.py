@@ -48,8 +48,9 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
     * ``action_type="apf_residual"``, ``A = 3``: a correction of the paper's APF + PD setpoint
       (:func:`formation_env.guidance.apf_setpoint`, computed from the agent's last observation):
       the setpoint is that one plus ``a * (residual_range_xy, residual_range_xy, residual_range_z)``
-      (1 m, 1 m, 0.5 m), then flown as a ``position`` action (clipped to its range). ``a = 0`` is
-      the paper's policy.
+      (1 m, 1 m, 0.5 m), then flown as a ``position`` action (clipped to its range). The
+      correction acts only while the APF search runs (a sensed obstacle or quadrotor is near);
+      elsewhere the setpoint is the paper's. ``a = 0`` is the paper's policy.
     * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
       thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
       the agent step.

@@ -27,11 +27,12 @@ def led_target(obs: NDArray, lead: float) -> NDArray[np.float64]:
 
 
 def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                 lead: float) -> NDArray[np.float64]:
+                 lead: float, with_active: bool = False):
     """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation.
 
     Repulsors are what the observation holds: the neighbours (contact radius two quadrotor radii)
-    and the obstacles (their radius plus the quadrotor's); the altitude is the slot's.
+    and the obstacles (their radius plus the quadrotor's); the altitude is the slot's. With
+    ``with_active``, also whether the AP search ran (a repulsor was near), (...).
     """
     nb = layout.neighbors(obs).astype(np.float64)
     ob = layout.obstacles(obs).astype(np.float64)
@@ -39,5 +40,6 @@ def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, pa
     radii = np.concatenate([np.full(nb.shape[:-1], 2 * quad_radius), ob[..., 2] + quad_radius], axis=-1)
     mask = np.concatenate([nb[..., 6], ob[..., 3]], axis=-1) > 0.5
     target = led_target(obs, lead)
-    sp_xy, _ = select_setpoint(target[..., :2], rep, radii, mask, params)
-    return np.concatenate([sp_xy, target[..., 2:3]], axis=-1)
+    sp_xy, active = select_setpoint(target[..., :2], rep, radii, mask, params)
+    sp = np.concatenate([sp_xy, target[..., 2:3]], axis=-1)
+    return (sp, active) if with_active else sp
