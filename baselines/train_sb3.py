@@ -38,7 +38,7 @@ DEFAULTS = {
 }
 # Settings every trained policy is flown with, whatever the scenario, so that one model runs on
 # all of them (two neighbour slots: the 3-agent layout; the larger formations see their nearest two).
-ENV_DEFAULTS = dict(action_type="apf_residual", num_neighbors=2)
+ENV_DEFAULTS = dict(action_type="apf_residual", num_neighbors=2, residual_safety=True)
 
 
 def git_commit() -> str:

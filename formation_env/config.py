@@ -69,6 +69,7 @@ class FormationConfig:
     action_type: str = "position"
     position_range: tuple[float, float] = (2.0, 1.0)  # m, largest setpoint offset in x/y and in z
     residual_range: tuple[float, float] = (1.0, 0.5)  # m, largest apf_residual correction in x/y and in z
+    residual_safety: bool = True  # apf_residual: keep the APF setpoint where the corrected one is not clear
     sim_dt: float = 0.02  # s, RK4 step of the physics
     ctrl_dt: float | None = None  # s, agent step; default DEFAULT_CTRL_DT[action_type]
     episode_seconds: float = 35.0

@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
-from formation_env.render import HumanViewer, core_frame
+from formation_env.render import RenderMixin
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -29,7 +29,7 @@ def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
     return a
 
 
-class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.float32]]):
+class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], NDArray[np.float32]]):
     """Quadrotors in a virtual-leader formation, with cylindrical obstacles (PettingZoo Parallel API).
 
     ``N`` quadrotors (agents ``quad_0 .. quad_{N-1}``) follow slots at fixed offsets from a
@@ -50,7 +50,9 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
       the setpoint is that one plus ``a * (residual_range_xy, residual_range_xy, residual_range_z)``
       (1 m, 1 m, 0.5 m), then flown as a ``position`` action (clipped to its range). The
       correction acts only while the APF search runs (a sensed obstacle or quadrotor is near);
-      elsewhere the setpoint is the paper's. ``a = 0`` is the paper's policy.
+      elsewhere the setpoint is the paper's. With ``residual_safety`` (default), a corrected
+      setpoint whose straight line from the quadrotor touches a sensed repulsor, or that ends
+      closer than the APF margin to one, is replaced by the APF's. ``a = 0`` is the paper's policy.
     * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
       thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
       the agent step.
@@ -142,7 +144,7 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
         self.state_space = spaces.Box(-1e4, 1e4, (self.core.state_dim,), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self._trail: list[NDArray] = []
-        self._viewer: HumanViewer | None = None
+        self._viewer = None
 
     # ------------------------------------------------------------------ spaces
     def _check_agent(self, agent: str) -> int:
@@ -223,22 +225,6 @@ class FormationParallelEnv(ParallelEnv[str, NDArray[np.float32], NDArray[np.floa
     def state(self) -> NDArray[np.float32]:
         """Global state for centralised critics (see ``FormationCore.global_state``)."""
         return self.core.global_state()[0]
-
-    def render(self):
-        if self.render_mode is None:
-            return None
-        frame = core_frame(self.core, 0, np.asarray(self._trail) if self._trail else None)
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(self.metadata["render_fps"])
-        self._viewer.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
 
     def config_dict(self) -> dict[str, Any]:
         """The full configuration as a JSON-friendly dict."""

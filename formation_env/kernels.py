@@ -176,6 +176,20 @@ def rk4_open_loop(state, u, P, dt, substeps):
             max(n, 1), _NO_OBSTACLES, _NO_MASK, 0.0, P, _NO_GAINS, _NO_LIMITS, dt, substeps)
 
 
+@numba.njit(cache=True, inline="always")
+def _keep_nearest(best_d, best_j, k, d, j):
+    """Insert item ``j`` at distance ``d`` into the sorted k nearest (ties: the earlier item first)."""
+    if d >= best_d[k - 1]:
+        return
+    q = k - 1
+    while q > 0 and best_d[q - 1] > d:
+        best_d[q] = best_d[q - 1]
+        best_j[q] = best_j[q - 1]
+        q -= 1
+    best_d[q] = d
+    best_j[q] = j
+
+
 def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
             num_neighbors, num_obstacles, low, high, quad_radius, sense_only, min_clear, min_z, actions, bounds,
             W, out, slot_error, clearance, flags, terms, reward, acc_sq, acc_n, acc_pairs, acc_ret, acc_clear,
@@ -252,15 +266,8 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
                     nearest = d
                 if j > i and d < contact:
                     touch += 1
-                if k_nb == 0 or d > sensing_radius or d >= best_d[k_nb - 1]:
-                    continue
-                q = k_nb - 1
-                while q > 0 and best_d[q - 1] > d:
-                    best_d[q] = best_d[q - 1]
-                    best_j[q] = best_j[q - 1]
-                    q -= 1
-                best_d[q] = d
-                best_j[q] = j
+                if k_nb > 0 and d <= sensing_radius:
+                    _keep_nearest(best_d, best_j, k_nb, d, j)
             for q in range(k_nb):
                 j = best_j[q]
                 if j < 0:
@@ -282,15 +289,8 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
                     dx = obstacles[env, j, 0] - px
                     dy = obstacles[env, j, 1] - py
                     s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
-                    if s > sensing_radius or s >= best_s[k_ob - 1]:
-                        continue
-                    q = k_ob - 1
-                    while q > 0 and best_s[q - 1] > s:
-                        best_s[q] = best_s[q - 1]
-                        best_o[q] = best_o[q - 1]
-                        q -= 1
-                    best_s[q] = s
-                    best_o[q] = j
+                    if s <= sensing_radius:
+                        _keep_nearest(best_s, best_o, k_ob, s, j)
                 for q in range(k_ob):
                     j = best_o[q]
                     if j < 0:

@@ -130,3 +130,26 @@ class HumanViewer:
         if self.fig is not None:
             self._plt.close(self.fig)
             self.fig = None
+
+
+class RenderMixin:
+    """``render()`` and ``close()`` for an env holding ``core`` (a batch of one), ``render_mode``,
+    ``metadata["render_fps"]`` and ``_trail`` (a list of (N, 3) positions)."""
+
+    _viewer: HumanViewer | None = None
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        frame = core_frame(self.core, 0, np.asarray(self._trail) if self._trail else None)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from formation_env.config import make_config
 from formation_env.core import FormationCore, StepResult
-from formation_env.render import HumanViewer, core_frame
+from formation_env.render import RenderMixin, core_frame
 
 ENV_ID = "formation_env/Formation-v0"
 
@@ -70,7 +70,7 @@ class _Joint:
         return {k: float(v[env].mean()) for k, v in r.terms.items()}
 
 
-class FormationGymEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
+class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     """The formation as one Gymnasium agent (see the module docstring). Same arguments as
     ``formation_env.parallel_env``: ``scenario``, ``render_mode`` and config overrides."""
 
@@ -86,7 +86,7 @@ class FormationGymEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = self._joint.single_action_space
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
-        self._viewer: HumanViewer | None = None
+        self._viewer = None
         self._trail: list[NDArray] = []
         self._done = True
 
@@ -112,22 +112,6 @@ class FormationGymEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
-
-    def render(self):
-        if self.render_mode is None:
-            return None
-        frame = core_frame(self.core, 0, np.asarray(self._trail))
-        if self.render_mode == "rgb_array":
-            return frame
-        if self._viewer is None:
-            self._viewer = HumanViewer(self.metadata["render_fps"])
-        self._viewer.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
 
 
 class FormationVectorEnv(VectorEnv):
