@@ -106,7 +106,9 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
             den = 1 + z * z / n_all
             mid = (p + z * z / (2 * n_all)) / den
             half = z * math.sqrt(p * (1 - p) / n_all + z * z / (4 * n_all * n_all)) / den
-            out[m] = {"mean": p, "low": max(0.0, mid - half), "high": min(1.0, mid + half), "n": n_all}
+            low = 0.0 if k == 0 else max(0.0, mid - half)
+            high = 1.0 if k == n_all else min(1.0, mid + half)
+            out[m] = {"mean": p, "low": low, "high": high, "n": n_all}
         elif n == 0:
             out[m] = {"mean": float("nan"), "low": float("nan"), "high": float("nan"), "n": 0}
         else:

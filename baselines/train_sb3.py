@@ -7,9 +7,11 @@ agent), on observations and rewards normalised by SB3's ``VecNormalize``. Writes
 ``model.zip``, ``model.obs_norm.npz`` (the observation statistics) and ``model.json`` (algorithm, env settings, the full
 config, hyperparameters, command, commit, wall time, evaluation history), ``checkpoints/``, and
 TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``). Every ``--eval-every`` steps the
-policy flies ``--eval-episodes`` episodes of each ``--eval-scenarios`` on evaluation seeds
-(from 10,000 on; training resets draw from seeds below) and logs the metrics of
-``baselines.evaluate``. Same seed, same machine, same thread count: the same curve.
+policy flies ``--eval-episodes`` episodes of each ``--eval-scenarios`` on validation seeds (from
+5,000 on; the reference scores use evaluation seeds from 10,000 on) and logs the metrics of
+``baselines.evaluate``; the best model by validation score (mean success minus a tenth of the
+mean number of collided agents) is kept as ``best_model.zip``. Same seed, same machine, same
+thread count: the same curve.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import numpy as np
 from baselines.evaluate import _json_safe, run_episodes, summarize
 from baselines.sb3_policy import norm_path
 from formation_env.config import make_config, to_dict
-from formation_env.scenarios import EVAL_SEED_BASE, scenario_names
+from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
 
 # Hyperparameters per algorithm (CLI flags override the common ones).
 DEFAULTS = {
@@ -49,6 +51,12 @@ def git_commit() -> str:
         return "unknown"
 
 
+def save_model(model, venv, path: str) -> None:
+    """The model and, beside it, the observation statistics of its VecNormalize."""
+    model.save(path)
+    np.savez(norm_path(path), mean=venv.obs_rms.mean, var=venv.obs_rms.var)
+
+
 def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios: Sequence[str],
                    env_settings: dict[str, Any], checkpoint_every: int, num_slots: int, history: list, venv,
                    max_seconds: float = 0.0):
@@ -62,6 +70,7 @@ def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios
         def __init__(self):
             super().__init__()
             self.next_eval = eval_every
+            self.best = -np.inf
 
         def _on_step(self) -> bool:
             if eval_every and self.num_timesteps >= self.next_eval:
@@ -74,14 +83,18 @@ def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios
             for scen in eval_scenarios:
                 cfg = make_config(scen, **env_settings)
                 policy = SB3Policy(self.model, cfg, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
-                eps = run_episodes(policy, cfg, range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes))
+                eps = run_episodes(policy, cfg, range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + eval_episodes))
                 s = summarize(eps)
                 row[scen] = {k: s[k]["mean"] for k in ("success", "agents_collided", "formation_rmse",
                                                       "final_formation_error", "return")}
                 for k, v in row[scen].items():
                     if np.isfinite(v):
                         self.logger.record(f"eval_{scen}/{k}", v)
+            row["score"] = float(np.mean([row[s]["success"] - 0.1 * row[s]["agents_collided"] for s in eval_scenarios]))
             history.append(row)
+            if row["score"] > self.best:
+                self.best = row["score"]
+                save_model(self.model, venv, os.path.join(out, "best_model.zip"))
             print("eval @ {:,}: ".format(row["timesteps"]) + "; ".join(
                 f"{s} success {row[s]['success']:.2f} collided {row[s]['agents_collided']:.2f}" for s in eval_scenarios),
                 file=sys.stderr, flush=True)
@@ -139,8 +152,7 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     if eval_scenarios:
         cbs[0].evaluate()
     path = os.path.join(out, "model.zip")
-    model.save(path)
-    np.savez(norm_path(path), mean=venv.obs_rms.mean, var=venv.obs_rms.var)
+    save_model(model, venv, path)
     meta = {
         "algo": algo, "scenario": scenario, "timesteps": int(model.num_timesteps), "seed": seed, "num_envs": num_envs,
         "slots": venv.num_envs, "threads": threads, "training_seconds": wall, "max_minutes": max_minutes,
@@ -151,6 +163,10 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     }
     with open(os.path.join(out, "model.json"), "w") as f:
         json.dump(_json_safe(meta), f, indent=1)
+    if history:  # the best model by validation score, with its own JSON
+        best = max(history, key=lambda r: r["score"])
+        with open(os.path.join(out, "best_model.json"), "w") as f:
+            json.dump(_json_safe({**meta, "selected_at": best["timesteps"], "selected_score": best["score"]}), f, indent=1)
     print(f"saved {path} and model.json after {model.num_timesteps:,} steps in {wall / 60:.1f} min", file=sys.stderr)
     return meta
 

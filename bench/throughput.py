@@ -155,6 +155,55 @@ def run_one(kind, num_envs, num_agents, min_time, repeats):
     return res
 
 
+# ----------------------------------------------------------------------------- does numba pay?
+def physics_only(num_agents=12288, repeats=5):
+    """One agent step of closed-loop physics (5 RK4 substeps, PD at every stage) for ``num_agents``:
+    the compiled kernel against the same equations evaluated with numpy (dynamics.derivative and
+    control.pd_control, the public vectorised API)."""
+    from formation_env import kernels
+    from formation_env.config import make_config
+    from formation_env.control import pd_control
+    from formation_env.dynamics import derivative
+
+    cfg = make_config("paper_obstacle")
+    P, K, L = cfg.quad.as_array(), cfg.gains.as_array(), cfg.limits.as_array(cfg.quad)
+    rng = np.random.default_rng(0)
+    s0 = np.zeros((num_agents, 12))
+    s0[:, 2] = 1.0
+    s0[:, 6:12] = rng.normal(scale=0.05, size=(num_agents, 6))
+    sp = np.zeros((num_agents, 7))
+    sp[:, :3] = rng.normal(scale=1.0, size=(num_agents, 3))
+    h, k = cfg.sim_dt, cfg.substeps
+
+    def numpy_step(s):
+        f = lambda x: derivative(x, pd_control(x, sp, cfg.gains, cfg.limits, cfg.quad), cfg.quad)
+        for _ in range(k):
+            k1 = f(s)
+            k2 = f(s + 0.5 * h * k1)
+            k3 = f(s + 0.5 * h * k2)
+            k4 = f(s + h * k3)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return s
+
+    def kernel_step(s):
+        s = s.copy()
+        kernels.advance(s, sp, kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(num_agents, bool), 3,
+                        np.zeros((num_agents // 3, 0, 3)), np.zeros((num_agents // 3, 0), bool), 0.15, P, K, L, h, k)
+        return s
+
+    out = {}
+    for name, fn in (("numpy", numpy_step), ("numba", kernel_step)):
+        fn(s0)
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            res = fn(s0)
+        out[name] = (time.perf_counter() - t0) / repeats
+        out[name + "_state"] = res
+    diff = float(np.abs(out["numpy_state"] - out["numba_state"]).max())
+    return {"num_agents": num_agents, "numpy_s": out["numpy"], "numba_s": out["numba"],
+            "speedup": out["numpy"] / out["numba"], "max_state_difference": diff}
+
+
 # ----------------------------------------------------------------------------- PPO share
 def ppo_env_share(num_envs=16, timesteps=40_000):
     """Fraction of SB3 PPO's (default MLP) wall time spent inside the VecEnv's step/reset."""
@@ -241,6 +290,10 @@ def main(argv=None):
               + ", ".join(f"N={k}: {v:.0f}" for k, v in sorted(per_agent.items())))
     result = {"date": str(datetime.date.today()), "machine": platform.platform(), "cpu_count": os.cpu_count(),
               "rows": rows}
+    ph = physics_only()
+    result["physics_only"] = ph
+    print(f"physics of one agent step, {ph['num_agents']} agents: numpy {1e3 * ph['numpy_s']:.1f} ms, "
+          f"numba {1e3 * ph['numba_s']:.1f} ms ({ph['speedup']:.0f}x; states agree to {ph['max_state_difference']:.1e})")
     if args.ppo:
         share = ppo_env_share()
         result["ppo"] = share

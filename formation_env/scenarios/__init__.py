@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from formation_env.scenarios import paper, paths, suite
-from formation_env.scenarios.suite import EVAL_SEED_BASE
+from formation_env.scenarios.suite import EVAL_SEED_BASE, VALIDATION_SEED_BASE
 
 _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_open": paper.paper_open,

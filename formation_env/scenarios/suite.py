@@ -12,8 +12,10 @@ from typing import Any
 
 import numpy as np
 
-# Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below.
+# Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below,
+# and model selection during training uses seeds from VALIDATION_SEED_BASE (below EVAL_SEED_BASE).
 EVAL_SEED_BASE = 10_000
+VALIDATION_SEED_BASE = 5_000
 
 
 def _row(x0: float, y0: float, x1: float, y1: float, radius: float, spacing: float) -> tuple:
