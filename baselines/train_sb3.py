@@ -146,6 +146,7 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     history: list = []
     cbs = make_callbacks(out, eval_every, eval_episodes, eval_scenarios, env_settings, checkpoint_every,
                          venv.num_envs, history, venv, 60.0 * max_minutes)
+    commit = git_commit()  # the code this run starts from
     t0 = time.perf_counter()
     model.learn(timesteps, callback=cbs, progress_bar=progress, tb_log_name=algo)
     wall = time.perf_counter() - t0
@@ -158,7 +159,7 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
         "slots": venv.num_envs, "threads": threads, "training_seconds": wall, "max_minutes": max_minutes,
         "env": {k: v for k, v in to_dict(cfg).items() if k in env_settings or k in ("ctrl_dt", "sim_dt")},
         "hyperparameters": params, "training_reward": reward or {}, "config": to_dict(cfg), "command": command,
-        "commit": git_commit(),
+        "commit": commit,
         "eval_history": history,
     }
     with open(os.path.join(out, "model.json"), "w") as f:
