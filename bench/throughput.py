@@ -263,7 +263,18 @@ def main(argv=None):
     ap.add_argument("--ppo", action="store_true", help="measure the env's share of SB3 PPO's wall time (16 envs)")
     ap.add_argument("--out", default=os.path.join(HERE, "results.json"), help="JSON output (default bench/results.json)")
     ap.add_argument("--one", nargs=3, metavar=("KIND", "B", "N"), help=argparse.SUPPRESS)
+    ap.add_argument("--compare-only", action="store_true",
+                    help="do not measure: compare the rows already in --out with the --peers results")
     args = ap.parse_args(argv)
+    if args.compare_only:
+        if not args.peers:
+            ap.error("--compare-only needs --peers DIR")
+        with open(args.out) as f:
+            result = json.load(f)
+        result["peers"] = peers_table(args.peers, result["rows"])
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=1)
+        return 0
     if args.one:  # a single configuration in this process (called by the driver for clean memory figures)
         print(json.dumps(run_one(args.one[0], int(args.one[1]), int(args.one[2]), args.min_time, args.repeats)))
         return 0
@@ -309,7 +320,7 @@ def main(argv=None):
 
 PEER_ROWS = (  # (file, config prefix, label)
     ("pyflyt.json", "MAQuadXHover 3 agents agent_hz=40", "PyFlyt MAQuadXHoverEnvV2, 3 agents (default)"),
-    ("rotorpy.json", "cmd_ctbr num_envs=8192", "RotorPy QuadrotorEnv, 8192 envs"),
+    ("rotorpy.json", "QuadrotorEnv cmd_ctbr num_envs=8192", "RotorPy QuadrotorEnv, 8192 envs"),
     ("mpe2.json", "simple_spread_v3 N=3 continuous", "mpe2 simple_spread_v3, 3 agents"),
     ("vmas.json", "navigation 3 agents num_envs=8192", "VMAS navigation, 8192 envs"),
 )

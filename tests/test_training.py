@@ -71,7 +71,7 @@ def test_shipped_model_beats_random_and_meets_its_recorded_scores():
     assert meta["training_seconds"] <= 30 * 60
     with open(os.path.join(ROOT, "docs", "reference_scores.json")) as f:
         ref = json.load(f)
-    n = 20
+    n = 50  # the first half of the recorded episodes: each mean must fall in the recorded interval
     for scen in ("paper_obstacle", "forest", "wall"):
         model = ev.evaluate(SHIPPED, scen, n, EVAL_SEED_BASE)["summary"]
         rand = ev.evaluate("random", scen, n, EVAL_SEED_BASE)["summary"]
