@@ -1,8 +1,11 @@
-"""Obstacles, bounds, distances and collision tests, batch-first.
+"""The world: obstacles and bounds.
 
 Obstacles are vertical cylinders ``(x, y, radius)`` from the ground up, stored per environment
 as ``(B, M, 3)`` with a validity mask ``(B, M)`` so that environments of a batch may hold
-different layouts. A quadrotor is a sphere of radius ``quad_radius`` for every test.
+different layouts. A quadrotor is a sphere of radius ``quad_radius`` for every test. The tests
+themselves (obstacle clearance at every physics step, quadrotor contact, ground, flips, bounds)
+run inside the compiled step, :func:`formation_env.kernels.advance` and
+:func:`formation_env.kernels.assess`, and nowhere else.
 """
 
 from __future__ import annotations
@@ -37,32 +40,3 @@ class Bounds:
         q = np.asarray(p, dtype=np.float64)
         b = self.as_array()
         return np.all((q >= b[:, 0] + margin) & (q <= b[:, 1] - margin), axis=-1)
-
-
-def obstacle_clearance(
-    xy: ArrayLike, obstacles: ArrayLike, mask: ArrayLike, quad_radius: float
-) -> NDArray[np.float64]:
-    """Horizontal surface clearance (B, N, M) in m between quadrotors and cylinders.
-
-    ``xy`` (B, N, 2); ``obstacles`` (B, M, 3); ``mask`` (B, M). Negative means overlap; masked
-    obstacles are at +inf.
-    """
-    p = np.asarray(xy, dtype=np.float64)
-    o = np.asarray(obstacles, dtype=np.float64)
-    d = np.linalg.norm(p[:, :, None, :] - o[:, None, :, :2], axis=-1) - o[:, None, :, 2] - quad_radius
-    return np.where(np.asarray(mask)[:, None, :], d, np.inf)
-
-
-def pairwise_distance(p: ArrayLike, alive: ArrayLike) -> NDArray[np.float64]:
-    """Centre distances (B, N, N) between live agents; +inf on the diagonal and for dead agents."""
-    q = np.asarray(p, dtype=np.float64)
-    a = np.asarray(alive, dtype=bool)
-    d = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
-    valid = a[:, :, None] & a[:, None, :] & ~np.eye(q.shape[1], dtype=bool)
-    return np.where(valid, d, np.inf)
-
-
-def crashed(state: ArrayLike, ground_z: float) -> NDArray[np.bool_]:
-    """Hit the ground, or flipped past 90 degrees of roll or pitch. ``state`` (..., 12)."""
-    s = np.asarray(state)
-    return (s[..., 2] <= ground_z) | (np.abs(s[..., 6]) >= np.pi / 2) | (np.abs(s[..., 7]) >= np.pi / 2)

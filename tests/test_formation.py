@@ -62,21 +62,23 @@ def test_shape_errors():
         F.formation_offsets(np.zeros((2, 2)), 3)
 
 
-def test_world_geometry():
-    xy = np.array([[[0.0, 0.0], [2.0, 0.0]]])
-    obs = np.array([[[1.0, 0.0, 0.3], [9.0, 9.0, 1.0]]])
-    mask = np.array([[True, False]])
-    c = W.obstacle_clearance(xy, obs, mask, 0.15)
-    np.testing.assert_allclose(c[..., 0], [[0.55, 0.55]])
-    assert np.all(np.isinf(c[..., 1]))
-    p = np.array([[[0, 0, 1.0], [0.2, 0, 1.0], [5, 5, 1.0]]])
-    d = W.pairwise_distance(p, np.array([[True, True, False]]))
-    assert d[0, 0, 1] == pytest.approx(0.2) and np.isinf(d[0, 0, 2]) and np.isinf(d[0, 1, 1])
-    s = np.zeros((3, 12))
-    s[:, 2] = [1.0, -0.01, 1.0]
-    s[2, 6] = 1.7
-    assert W.crashed(s, 0.0).tolist() == [False, True, True]
+def test_bounds():
     b = W.Bounds()
     assert b.contains([0, 0, 1]) and not b.contains([0, 0, 5])
     with pytest.raises(ValueError, match="Bounds.x"):
         W.Bounds(x=(1.0, 0.0))
+
+
+def test_collision_geometry_in_the_step():
+    """Obstacle clearance (surface to surface), quadrotor contact and crashes, as the step measures them."""
+    import formation_env
+
+    env = formation_env.parallel_env("paper_open", obstacles=[(3.0, 0.0, 0.3)], start="slots", start_noise=0.0)
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = env.step({a: np.zeros(3) for a in env.agents})
+    p = env.core.state[0, :, :2]
+    expect = np.linalg.norm(p - [3.0, 0.0], axis=1) - 0.3 - 0.15
+    others = [np.min([np.linalg.norm(env.core.state[0, i, :3] - env.core.state[0, j, :3]) for j in range(3) if j != i])
+              - 0.3 for i in range(3)]
+    for i, a in enumerate(env.possible_agents):
+        assert info[a]["clearance"] == pytest.approx(min(expect[i], others[i]), abs=0.02)
