@@ -113,7 +113,6 @@ class FormationVecEnv(VecEnv):
         super().__init__(num_envs * n, spaces.Box(low, high, dtype=np.float32),
                          spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32))
         self._actions: NDArray | None = None
-        self._env_seeds: list[int | None] = [None] * num_envs
 
     # ------------------------------------------------------------- reset/step
     def reset(self) -> NDArray[np.float32]:

@@ -53,7 +53,7 @@ class _Joint:
         low, high = self.core.layout.bounds()
         self.single_observation_space = spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (n * a,), dtype=np.float32)
-        self.obs_dim, self.act_dim = n * d, n * a
+        self.act_dim = n * a
 
     def step(self, actions: Any):
         b = self.core.num_envs
