@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.guidance import apf_setpoint, lead_time, safe_setpoint
+from formation_env.guidance import apf_setpoint, lead_time, repulsors, safe_setpoint
 from formation_env.observations import ObservationLayout, observe
 from formation_env.rewards import TERMS, weights_array
 
@@ -206,10 +206,11 @@ class FormationCore:
             # The paper's APF + PD setpoint from the observation the agents just had, corrected.
             # The correction acts where the AP search runs (a repulsor near); elsewhere the setpoint is
             # the baseline's, so that the formation's precision at its slots is the baseline's too.
-            base, near = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead, with_active=True)
+            reps = repulsors(self._obs, self.layout, c.quad_radius)
+            base, near = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps)
             setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual * near[..., None]
             if c.residual_safety:  # the APF's own admissibility, applied to the corrected setpoint
-                setpoint = safe_setpoint(self._obs, self.layout, c.quad_radius, c.apf, setpoint, base)
+                setpoint = safe_setpoint(reps, c.apf, setpoint, base)
             flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
         else:
             flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)

@@ -38,12 +38,13 @@ def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float):
     return rep, radii, mask
 
 
-def safe_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                  proposed: NDArray, fallback: NDArray, samples: int = 4) -> NDArray[np.float64]:
+def safe_setpoint(reps: tuple, params: APFParams, proposed: NDArray, fallback: NDArray,
+                  samples: int = 4) -> NDArray[np.float64]:
     """``proposed`` setpoints (..., 3) where the straight line to them keeps clear of every sensed
-    repulsor and they end at least ``params.margin`` from its surface (the APF's admissibility);
-    ``fallback`` elsewhere. The line is checked at ``samples`` points."""
-    rep, radii, mask = repulsors(obs, layout, quad_radius)
+    repulsor (``reps``, from :func:`repulsors`) and they end at least ``params.margin`` from its
+    surface (the APF's admissibility); ``fallback`` elsewhere. The line is checked at ``samples``
+    points."""
+    rep, radii, mask = reps
     frac = np.arange(1, samples + 1) / samples
     line = proposed[..., None, :2] * frac[:, None]  # (..., S, 2), the quadrotor at the origin
     clear = clearance(line, rep, radii, mask)
@@ -52,14 +53,14 @@ def safe_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, p
 
 
 def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                 lead: float, with_active: bool = False):
+                 lead: float, with_active: bool = False, reps: tuple | None = None):
     """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation.
 
-    Repulsors are what the observation holds: the neighbours (contact radius two quadrotor radii)
-    and the obstacles (their radius plus the quadrotor's); the altitude is the slot's. With
-    ``with_active``, also whether the AP search ran (a repulsor was near), (...).
+    Repulsors are what the observation holds (:func:`repulsors`; pass ``reps`` if already made);
+    the altitude is the slot's. With ``with_active``, also whether the AP search ran (a repulsor
+    was near), (...).
     """
-    rep, radii, mask = repulsors(obs, layout, quad_radius)
+    rep, radii, mask = repulsors(obs, layout, quad_radius) if reps is None else reps
     target = led_target(obs, lead)
     sp_xy, active = select_setpoint(target[..., :2], rep, radii, mask, params)
     sp = np.concatenate([sp_xy, target[..., 2:3]], axis=-1)

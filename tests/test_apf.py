@@ -106,7 +106,7 @@ def test_bad_params_raise():
 
 
 def test_safe_setpoint_keeps_corrections_clear_of_repulsors():
-    from formation_env.guidance import safe_setpoint
+    from formation_env.guidance import repulsors, safe_setpoint
     from formation_env.observations import ObservationLayout
 
     layout = ObservationLayout(num_neighbors=1, num_obstacles=1, sensing_radius=2.0)
@@ -115,5 +115,5 @@ def test_safe_setpoint_keeps_corrections_clear_of_repulsors():
     obs[:, ob : ob + 4] = [1.0, 0.0, 0.3, 1.0]  # a cylinder 1 m ahead
     proposed = np.array([[1.6, 0.0, 0.0], [0.0, 1.0, 0.0]])  # through it / sideways, clear
     fallback = np.array([[0.0, -0.7, 0.0], [0.0, -0.7, 0.0]])
-    out = safe_setpoint(obs, layout, 0.15, P, proposed, fallback)
+    out = safe_setpoint(repulsors(obs, layout, 0.15), P, proposed, fallback)
     assert np.array_equal(out[0], fallback[0]) and np.array_equal(out[1], proposed[1])
