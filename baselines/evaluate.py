@@ -143,13 +143,14 @@ def format_table(summary: dict[str, dict[str, float]], title: str = "") -> str:
     return "\n".join(lines)
 
 
-def _json_safe(x: Any) -> Any:
+def json_safe(x: Any) -> Any:
+    """``x`` with numpy values as Python ones and non-finite floats as None, for strict JSON."""
     if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
+        return {k: json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
+        return json_safe(x.tolist())
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     if isinstance(x, np.integer):
@@ -192,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_table(res["summary"], f"{args.policy} on {args.scenario}, {args.episodes} episodes from seed {args.seed}"))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(_json_safe(res), f, indent=1)
+            json.dump(json_safe(res), f, indent=1)
         print(f"wrote {args.json}")
     return 0
 

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from baselines.evaluate import LABELS, _json_safe, evaluate
+from baselines.evaluate import LABELS, json_safe, evaluate
 from baselines.train_sb3 import git_commit
 from formation_env.core import METRICS
 from formation_env.scenarios import EVAL_SEED_BASE, SUITE
@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     data = {"episodes": args.episodes, "policies": policies, "scenarios": scenarios, "command": command.strip(),
             "commit": git_commit(), "results": compute(policies, scenarios, args.episodes, not args.no_progress)}
     with open(args.out + ".json", "w") as f:
-        json.dump(_json_safe(data), f, indent=1)
+        json.dump(json_safe(data), f, indent=1)
     with open(args.out + ".md", "w") as f:
         f.write(markdown(data))
     print(markdown(data))

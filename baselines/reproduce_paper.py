@@ -24,7 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from baselines.common import make_policy
-from baselines.evaluate import _json_safe, format_table, run_episodes, summarize
+from baselines.evaluate import json_safe, format_table, run_episodes, summarize
 from formation_env.config import make_config
 
 RUNS = (
@@ -137,7 +137,7 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
               f"max formation error {REFORM_AFTER_S:g}-{destination:g} s {outcome['max_reform_error']:.3g} m; "
               f"figure {fig_path}")
     with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(_json_safe(summary), f, indent=1)
+        json.dump(json_safe(summary), f, indent=1)
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write(summary_markdown(summary))
     print(f"\nwrote {os.path.join(out, 'summary.json')} and summary.md")

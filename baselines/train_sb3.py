@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from baselines.evaluate import _json_safe, run_episodes, summarize
+from baselines.evaluate import json_safe, run_episodes, summarize
 from baselines.sb3_policy import norm_path
 from formation_env.config import make_config, to_dict
 from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
@@ -163,11 +163,11 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
         "eval_history": history,
     }
     with open(os.path.join(out, "model.json"), "w") as f:
-        json.dump(_json_safe(meta), f, indent=1)
+        json.dump(json_safe(meta), f, indent=1)
     if history:  # the best model by validation score, with its own JSON
         best = max(history, key=lambda r: r["score"])
         with open(os.path.join(out, "best_model.json"), "w") as f:
-            json.dump(_json_safe({**meta, "selected_at": best["timesteps"], "selected_score": best["score"]}), f, indent=1)
+            json.dump(json_safe({**meta, "selected_at": best["timesteps"], "selected_score": best["score"]}), f, indent=1)
     print(f"saved {path} and model.json after {model.num_timesteps:,} steps in {wall / 60:.1f} min", file=sys.stderr)
     return meta
 
