@@ -11,7 +11,6 @@ from formation_env import observations as O
 from formation_env.config import FormationConfig
 from formation_env.control import pd_control
 from formation_env.guidance import apf_setpoint, lead_time, led_target
-from formation_env.observations import ObservationLayout
 
 
 def _config_of(env_or_config: Any) -> FormationConfig:
@@ -29,7 +28,7 @@ class Policy:
 
     def __init__(self, env_or_config: Any):
         self.config = cfg = _config_of(env_or_config)
-        self.layout = ObservationLayout(cfg.neighbors_observed, int(cfg.num_obstacles_observed), cfg.sensing_radius)
+        self.layout = cfg.observation_layout
         self.action_dim = 3 if cfg.action_type == "position" else 4
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:

@@ -141,6 +141,8 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **train_settings)), gamma=DEFAULTS[algo]["gamma"])
     venv.seed(seed)
     params = {**DEFAULTS[algo], **(hyper or {})}
+    if hyper and "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
+        params["policy_kwargs"] = {**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]}
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=os.path.join(out, "tb"), **params)
     history: list = []
@@ -193,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="stop (and save) after this much wall time, whatever --timesteps says (0: no limit)")
     ap.add_argument("--reward", default="", metavar="K=V,...",
                     help="reward weights for training only, e.g. formation_scale=0.3,collision=30")
+    ap.add_argument("--hyper", default="", metavar="JSON",
+                    help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'')
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     scen = [s for s in args.eval_scenarios.split(",") if s]
@@ -203,11 +207,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         reward = {k: float(v) for k, v in (kv.split("=") for kv in args.reward.split(",") if kv)}
     except ValueError:
         ap.error(f"--reward must be KEY=VALUE pairs separated by commas, got {args.reward!r}")
+    try:
+        hyper = json.loads(args.hyper) if args.hyper else {}
+    except json.JSONDecodeError as e:
+        ap.error(f"--hyper must be a JSON object: {e}")
+    if not isinstance(hyper, dict):
+        ap.error(f"--hyper must be a JSON object, got {args.hyper!r}")
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
               args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
-              {"action_type": args.action_type}, command=command, reward=reward, max_minutes=args.max_minutes)
+              {"action_type": args.action_type}, hyper=hyper, command=command, reward=reward,
+              max_minutes=args.max_minutes)
     except (TypeError, ValueError) as e:
         ap.error(str(e))
     return 0

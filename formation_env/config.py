@@ -17,6 +17,7 @@ from formation_env.apf import APFParams
 from formation_env.control import Gains, Limits
 from formation_env.dynamics import QuadParams
 from formation_env.formation import LeaderPath, formation_offsets, make_path
+from formation_env.observations import ObservationLayout
 from formation_env.world import Bounds
 
 ACTION_TYPES = ("position", "thrust_torque", "apf_residual")
@@ -97,6 +98,12 @@ class FormationConfig:
     @property
     def neighbors_observed(self) -> int:
         return min(self.num_agents - 1, 6) if self.num_neighbors is None else int(self.num_neighbors)
+
+    @property
+    def observation_layout(self) -> ObservationLayout:
+        """Where each quantity sits in an agent's observation (guidance entries for apf_residual)."""
+        return ObservationLayout(self.neighbors_observed, int(self.num_obstacles_observed), self.sensing_radius,
+                                 guidance=self.action_type == "apf_residual")
 
     @property
     def path(self) -> LeaderPath:

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from formation_env import kernels
 from formation_env.config import FormationConfig
 from formation_env.guidance import apf_setpoint, lead_time, repulsors, safe_setpoint
-from formation_env.observations import ObservationLayout, observe
+from formation_env.observations import observe
 from formation_env.rewards import TERMS, weights_array
 
 METRICS = (
@@ -60,7 +60,7 @@ class FormationCore:
         self.path = c.path
         self.offsets = c.offsets()
         self.start = c.start_positions()
-        self.layout = ObservationLayout(c.neighbors_observed, int(c.num_obstacles_observed), c.sensing_radius)
+        self.layout = c.observation_layout
         self.action_dim = 4 if c.action_type == "thrust_torque" else 3
         self.dt = c.agent_dt
         self.max_steps = c.max_steps
@@ -104,6 +104,10 @@ class FormationCore:
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
         self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
+        # apf_residual: the APF + PD setpoint (relative, (B, N, 3)) and whether the correction acts
+        # ((B, N)), made from the last observation (which shows them) for the next step.
+        self._base = np.zeros((b, n, 3))
+        self._near = np.zeros((b, n), dtype=bool)
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
@@ -171,6 +175,8 @@ class FormationCore:
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
+        if self.layout.guidance:
+            self._base[idx], self._near[idx] = self._guide(obs)
         self._last_err[idx] = err
         full = self._obs.copy()
         full[idx] = obs
@@ -187,7 +193,22 @@ class FormationCore:
 
     def observe(self) -> NDArray[np.float32]:
         """Observations (B, N, D) of the current state, the live agents sensed."""
-        return self._sense(slice(None), self.alive)[0]
+        obs = self._sense(slice(None), self.alive)[0]
+        if self.layout.guidance:
+            self._guide(obs)
+        return obs
+
+    def _guide(self, obs: NDArray[np.float32]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """apf_residual: the APF + PD setpoint of each observation and whether the correction acts
+        (the AP search runs: a repulsor is near), written into the observation's guidance entries.
+        Agents not sensed (all-zero observations) get a zero setpoint and no correction."""
+        c = self.config
+        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True)
+        g = self.layout.guidance_slice
+        low, high = self.layout._bounds
+        obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
+        obs[..., g.start + 3] = near
+        return base, near
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
@@ -203,14 +224,14 @@ class FormationCore:
         if actions.shape != (b, n, self.action_dim):
             raise ValueError(f"actions must have shape {(b, n, self.action_dim)}, got {actions.shape}")
         if c.action_type == "apf_residual":
-            # The paper's APF + PD setpoint from the observation the agents just had, corrected.
-            # The correction acts where the AP search runs (a repulsor near); elsewhere the setpoint is
-            # the baseline's, so that the formation's precision at its slots is the baseline's too.
-            reps = repulsors(self._obs, self.layout, c.quad_radius)
-            base, near = apf_setpoint(self._obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps)
+            # The paper's APF + PD setpoint from the observation the agents just had (its guidance
+            # entries), corrected. The correction acts where the AP search runs (a repulsor near);
+            # elsewhere the setpoint is the baseline's, so that the formation's precision at its slots
+            # is the baseline's too.
+            base, near = self._base, self._near
             setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual * near[..., None]
             if c.residual_safety:  # the APF's own admissibility, applied to the corrected setpoint
-                setpoint = safe_setpoint(reps, c.apf, setpoint, base)
+                setpoint = safe_setpoint(repulsors(self._obs, self.layout, c.quad_radius), c.apf, setpoint, base)
             flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
         else:
             flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)
@@ -227,6 +248,8 @@ class FormationCore:
             self.layout.num_obstacles, low, high, c.quad_radius, False, min_clear, min_z, actions.reshape(b * n, -1),
             self._bounds, self._W, self._acc)
         obs = obs.reshape(b, n, -1)
+        if self.layout.guidance:
+            self._base, self._near = self._guide(obs)
         flags = flags.reshape(b, n)
         terminated = flags != 0
         self._flags |= flags

@@ -18,7 +18,15 @@ index                      quantity                                             
 16 + 7K + 4j .. + 1        obstacle ``j``: centre relative to own (x, y)         m
 16 + 7K + 4j + 2           obstacle ``j``: radius                                m
 16 + 7K + 4j + 3           obstacle ``j`` present (1) or empty slot (0)          -
+G .. G + 2                 ``apf_residual`` only: the APF + PD setpoint that     m
+                           the action corrects, relative to own position
+G + 3                      ``apf_residual`` only: the correction acts (1: the    -
+                           APF search runs, a repulsor is near) or not (0)
 =========================  ====================================================  =====
+
+with ``G = 16 + 7K + 4M``. The two guidance entries let a residual policy see what it corrects;
+they are appended by :class:`formation_env.core.FormationCore`, from this observation's other
+entries through :func:`formation_env.guidance.apf_setpoint`.
 
 Neighbours are the other live quadrotors whose centres lie within the sensing radius, nearest
 first; obstacles are those whose surface lies within it, nearest surface first. Empty slots are
@@ -37,6 +45,8 @@ from numpy.typing import NDArray
 OWN_DIM = 16
 NEIGHBOR_DIM = 7
 OBSTACLE_DIM = 4
+GUIDANCE_DIM = 4
+GUIDANCE_BOUND = 60.0  # m: |slot error| <= 50 plus the lead (< 1 s) times |slot velocity| <= 10
 SLOT_ERROR = slice(0, 3)
 VELOCITY = slice(3, 6)
 SLOT_VELOCITY = slice(6, 9)
@@ -52,10 +62,17 @@ class ObservationLayout:
     num_neighbors: int
     num_obstacles: int
     sensing_radius: float
+    guidance: bool = False  # the apf_residual entries at the end
 
     @property
     def dim(self) -> int:
-        return OWN_DIM + NEIGHBOR_DIM * self.num_neighbors + OBSTACLE_DIM * self.num_obstacles
+        return self.guidance_slice.stop
+
+    @property
+    def guidance_slice(self) -> slice:
+        """The APF setpoint (3) and its flag (1); empty without ``guidance``."""
+        start = self.obstacle_slice.stop
+        return slice(start, start + GUIDANCE_DIM * self.guidance)
 
     @property
     def neighbor_slice(self) -> slice:
@@ -85,8 +102,11 @@ class ObservationLayout:
         own = np.array([50.0] * 3 + [20.0] * 3 + [10.0] * 3 + [np.pi] * 3 + [50.0] * 3 + [20.0])
         nb = np.tile([r, r, r, 40.0, 40.0, 40.0, 1.0], self.num_neighbors)
         ob = np.tile([r + 20.0, r + 20.0, 20.0, 1.0], self.num_obstacles)
-        high = np.concatenate([own, nb, ob]).astype(np.float32)
+        guide = [GUIDANCE_BOUND] * 3 + [1.0] if self.guidance else []
+        high = np.concatenate([own, nb, ob, guide]).astype(np.float32)
         low = -high
+        if self.guidance:
+            low[self.guidance_slice.stop - 1] = 0.0
         low[OWN_DIM + NEIGHBOR_DIM - 1: self.neighbor_slice.stop: NEIGHBOR_DIM] = 0.0
         low[self.obstacle_slice.start + 2: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
         low[self.obstacle_slice.start + 3: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
