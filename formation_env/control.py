@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from formation_env.dynamics import STATE_DIM, QuadParams
+from formation_env.dynamics import STATE_DIM, QuadParams, sincos
 
 # Order of the compiled gain and limit vectors.
 GAIN_NAMES = (
@@ -140,8 +140,7 @@ def pd_law(x, y, z, vx, vy, vz, phi, theta, psi, phid, thetad, psid,
 
     Returns ``(u1, u2, u3, u4)``, saturated.
     """
-    cpsi = np.cos(psi)
-    spsi = np.sin(psi)
+    spsi, cpsi = sincos(psi)
     # Eqs. 13-16: earth frame -> yaw frame. Correction 3: eqs. 14 and 16 need the minus sign.
     ex_b = (xd - x) * cpsi + (yd - y) * spsi
     ey_b = -(xd - x) * spsi + (yd - y) * cpsi
@@ -150,7 +149,7 @@ def pd_law(x, y, z, vx, vy, vz, phi, theta, psi, phid, thetad, psid,
     theta_d = np.minimum(np.maximum(k[0] * ex_b + k[1] * evx_b, -lim[1]), lim[1])  # eq. 12, as printed
     phi_d = np.minimum(np.maximum(-(k[2] * ey_b + k[3] * evy_b), -lim[1]), lim[1])  # eq. 11, correction 2: minus
     # Eq. 7, correction 1: u1 = m (g + kpz ez + kdz ezd) / (c(phi) c(theta)).
-    tilt = np.maximum(np.cos(phi) * np.cos(theta), lim[4])
+    tilt = np.maximum(sincos(phi)[1] * sincos(theta)[1], lim[4])
     u1 = np.minimum(np.maximum(m * (g + k[4] * (zd - z) + k[5] * (vzd - vz)) / tilt, 0.0), lim[0])
     u2 = np.minimum(np.maximum(k[6] * (phi_d - phi) - k[7] * phid, -lim[2]), lim[2])  # eq. 8, phi_dot_d = 0
     u3 = np.minimum(np.maximum(k[8] * (theta_d - theta) - k[9] * thetad, -lim[2]), lim[2])  # eq. 9

@@ -64,18 +64,49 @@ class QuadParams:
         return np.array([self.mass, self.ixx, self.iyy, self.izz, self.g], dtype=np.float64)
 
 
+# sin and cos on [-pi/4, pi/4] (Cephes' minimax coefficients, highest power first) and pi/2 in
+# three parts for the argument reduction (exact products with any |q| < 2^26).
+_SIN = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
+        -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1)
+_COS = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
+        2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
+_PIO2 = (1.57079625129699707031e0, 7.54978941586159635335e-8, 5.39030285815811905290e-15)
+_S0, _S1, _S2, _S3, _S4, _S5 = _SIN
+_C0, _C1, _C2, _C3, _C4, _C5 = _COS
+
+
+def sincos(x):
+    """``(sin x, cos x)`` within 2.3e-16 of the libm values for ``|x| < 1e5`` (angles here are
+    well inside; 2 ulp where the value exceeds 1e-3), elementwise on numpy arrays and, compiled,
+    on scalars.
+
+    Written with arithmetic and ``floor`` only, without branches: compiled, it inlines and
+    vectorises over agents, and it gives the same bits in a SIMD lane as in a scalar loop, so a
+    batch equals a single environment exactly, and this numpy evaluation equals the kernels.
+    """
+    q = np.floor(x * 0.63661977236758134308 + 0.5)  # nearest multiple of pi/2
+    r = ((x - q * _PIO2[0]) - q * _PIO2[1]) - q * _PIO2[2]  # |r| <= pi/4
+    z = r * r
+    ps = ((((_S0 * z + _S1) * z + _S2) * z + _S3) * z + _S4) * z + _S5  # Horner
+    pc = ((((_C0 * z + _C1) * z + _C2) * z + _C3) * z + _C4) * z + _C5
+    s = r + r * z * ps
+    c = 1.0 - 0.5 * z + z * z * pc
+    k = q - 4.0 * np.floor(0.25 * q)  # quadrant 0..3
+    odd = k - 2.0 * np.floor(0.5 * k)  # 1 in quadrants 1 and 3: sin and cos trade places
+    sin_sign = 1.0 - 2.0 * np.floor(0.5 * k)  # - in quadrants 2, 3
+    cos_sign = 1.0 - 2.0 * np.floor(0.5 * (k + 1.0 - 4.0 * np.floor(0.25 * (k + 1.0))))  # - in 1, 2
+    return sin_sign * (odd * c + (1.0 - odd) * s), cos_sign * (odd * s + (1.0 - odd) * c)
+
+
 def accelerations(phi, theta, psi, phid, thetad, psid, u1, u2, u3, u4, m, ixx, iyy, izz, g):
     """Eqs. 1-6: translational and angular accelerations.
 
     Works elementwise on numpy arrays and, compiled by numba, on scalars. Returns
     ``(xdd, ydd, zdd, phidd, thetadd, psidd)``.
     """
-    cphi = np.cos(phi)
-    sphi = np.sin(phi)
-    cth = np.cos(theta)
-    sth = np.sin(theta)
-    cpsi = np.cos(psi)
-    spsi = np.sin(psi)
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
+    spsi, cpsi = sincos(psi)
     a = u1 / m
     xdd = (cphi * sth * cpsi + sphi * spsi) * a  # eq. 1
     ydd = (cphi * sth * spsi - sphi * cpsi) * a  # eq. 2

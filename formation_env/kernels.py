@@ -1,10 +1,12 @@
-"""The integrator: classical RK4 over eqs. 1-6, compiled with numba, one loop over agents.
+"""The integrator: classical RK4 over eqs. 1-6, compiled with numba, vectorised over agents.
 
 The physics is not written here: :func:`formation_env.dynamics.accelerations` (eqs. 1-6) and
-:func:`formation_env.control.pd_law` (eqs. 7-16) are compiled from their own source and called
-per agent. Each agent's update reads only its own row, so an agent's trajectory does not depend
-on the batch it sits in (the serial and the threaded loop give the same bits). No fast-math:
-results are reproducible and match the numpy evaluation of the same equations to rounding.
+:func:`formation_env.control.pd_law` (eqs. 7-16) are compiled from their own source and inlined
+per agent. Agents are integrated in blocks of :data:`BLOCK`, the loop over a block's agents in
+SIMD lanes. Each agent's update reads only its own values and uses plain IEEE arithmetic (no
+fast-math, no libm: sin and cos are :func:`formation_env.dynamics.sincos`), so an agent's
+trajectory does not depend on the batch, block or lane it sits in (serial and threaded loops give
+the same bits), and the kernel equals the numpy evaluation of the same equations bit for bit.
 
 Three modes of command, per call, from the actions ``a`` (n, A):
 
@@ -25,11 +27,12 @@ from __future__ import annotations
 import types
 
 import numba
+import numba.extending
 import numpy as np
 from numba import prange
 
 from formation_env.control import pd_law
-from formation_env.dynamics import accelerations
+from formation_env.dynamics import accelerations, sincos
 from formation_env.rewards import reward_terms
 
 RAW = 0
@@ -38,6 +41,8 @@ POSITION = 2
 SETPOINT = 3
 PARALLEL_THRESHOLD = 512  # agents per call from which the threaded loop pays for its start-up
 
+# The physics calls sincos by name: let compiled code resolve it, inlined.
+numba.extending.register_jitable(inline="always")(sincos)
 _acc = numba.njit(cache=True, inline="always")(accelerations)
 _pd = numba.njit(cache=True, inline="always")(pd_law)
 _reward_terms = numba.njit(cache=True, inline="always")(reward_terms)
@@ -85,14 +90,68 @@ def _rk4(s, mode, c, K, L, P, h):
 def _serial_and_threaded(fn):
     """Two compilations of one source: a serial loop and a threaded one (``prange``).
 
-    Each gets its own name, so that numba's on-disk cache keeps them apart.
+    Each gets its own name, so that numba's on-disk cache keeps them apart. Division follows
+    IEEE (``error_model="numpy"``) instead of raising: the check would stop the compiler from
+    vectorising; every divisor here is a validated positive parameter or a floored tilt.
     """
     out = []
     for suffix, parallel in (("serial", False), ("threaded", True)):
         f = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_{suffix}", fn.__defaults__)
         f.__qualname__ = f"{fn.__qualname__}_{suffix}"
-        out.append(numba.njit(cache=True, parallel=parallel)(f))
+        out.append(numba.njit(cache=True, parallel=parallel, error_model="numpy")(f))
     return tuple(out)
+
+
+# The integrator works on blocks of BLOCK agents in a work array whose rows (the 12 state
+# variables, then the 7 command entries) lie BLOCK apart: with that constant stride the compiler
+# proves the rows independent and vectorises the loop over agents (SIMD lanes). Every operation is
+# plain IEEE arithmetic (sincos included, no libm call), so a lane gives the bits a scalar loop
+# would: an agent's trajectory does not depend on its block, its lane, or the batch.
+BLOCK = 64
+_ROWS = 12 + 7
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_lane(W, i, mode, K, L, P, h):
+    """One RK4 step of ``h`` for agent ``i`` of work array ``W``, in place."""
+    B = BLOCK
+    s = (W[i], W[B + i], W[2 * B + i], W[3 * B + i], W[4 * B + i], W[5 * B + i], W[6 * B + i], W[7 * B + i],
+         W[8 * B + i], W[9 * B + i], W[10 * B + i], W[11 * B + i])
+    c = (W[12 * B + i], W[13 * B + i], W[14 * B + i], W[15 * B + i], W[16 * B + i], W[17 * B + i], W[18 * B + i])
+    s = _rk4(s, mode, c, K, L, P, h)
+    for j in range(12):
+        W[j * B + i] = s[j]
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_block(W, m, closed, K, L, P, h):
+    """One RK4 step for the first ``m`` agents of ``W``; ``closed``: the command rows hold a
+    setpoint flown by the PD cascade, else the inputs ``u1..u4`` held. (The branch stays out of
+    the loops, so each is straight-line code the compiler vectorises.)"""
+    if closed:
+        for i in range(m):
+            _rk4_lane(W, i, POSITION, K, L, P, h)
+    else:
+        for i in range(m):
+            _rk4_lane(W, i, RAW, K, L, P, h)
+
+
+@numba.njit(cache=True, inline="always")
+def _command(actions, i, mode, scale, offset, state):
+    """Agent ``i``'s command (7,) from its action, by ``mode`` (see the module docstring)."""
+    if mode == POSITION:
+        return (state[i, 0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+                state[i, 1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+                state[i, 2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2], 0.0, 0.0, 0.0, 0.0)
+    if mode == THRUST_TORQUE:
+        return (offset[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+                offset[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+                offset[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
+                offset[3] + min(max(actions[i, 3], -1.0), 1.0) * scale[3], 0.0, 0.0, 0.0)
+    if mode == SETPOINT:
+        return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], actions[i, 4], actions[i, 5],
+                actions[i, 6])
+    return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
 
 
 def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
@@ -103,47 +162,53 @@ def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacl
     (see the module docstring); ``alive`` (n,); agent ``i`` lives in env ``i // agents_per_env``
     whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where ``obstacle_mask[env]``.
     Writes the smallest horizontal surface clearance to any obstacle and the lowest altitude seen
-    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
+    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,). Agents not alive are
+    integrated with their block and discarded: their rows are left as they were.
     """
     n = state.shape[0]
     m_obs = obstacles.shape[1]
-    for i in prange(n):
-        if not alive[i]:
-            continue
-        env = i // agents_per_env
-        s = (state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5],
-             state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11])
-        if mode == POSITION:
-            c = (s[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
-                 s[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
-                 s[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2], 0.0, 0.0, 0.0, 0.0)
-        elif mode == THRUST_TORQUE:
-            c = (offset[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
-                 offset[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
-                 offset[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
-                 offset[3] + min(max(actions[i, 3], -1.0), 1.0) * scale[3], 0.0, 0.0, 0.0)
-        elif mode == SETPOINT:
-            c = (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], actions[i, 4], actions[i, 5],
-                 actions[i, 6])
-        else:
-            c = (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
-        clear = np.inf
-        low = np.inf
+    B = BLOCK
+    # Parameters as tuples: values, not memory the loop would have to reload.
+    Kt = (K[0], K[1], K[2], K[3], K[4], K[5], K[6], K[7], K[8], K[9], K[10], K[11])
+    Lt = (L[0], L[1], L[2], L[3], L[4])
+    Pt = (P[0], P[1], P[2], P[3], P[4])
+    closed = mode >= POSITION
+    for blk in prange((n + B - 1) // B):
+        lo = blk * B
+        m = min(B, n - lo)
+        W = np.empty(_ROWS * B)
+        clear = np.full(B, np.inf)
+        low = np.full(B, np.inf)
+        for k in range(m):
+            i = lo + k
+            for j in range(12):
+                W[j * B + k] = state[i, j]
+            c = _command(actions, i, mode, scale, offset, state)
+            for j in range(7):
+                W[(12 + j) * B + k] = c[j]
         for _ in range(substeps):
-            s = _rk4(s, mode, c, K, L, P, dt)
-            for j in range(m_obs):
-                if obstacle_mask[env, j]:
-                    dx = s[0] - obstacles[env, j, 0]
-                    dy = s[1] - obstacles[env, j, 1]
-                    d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
-                    if d < clear:
-                        clear = d
-            if s[2] < low:
-                low = s[2]
-        for j in range(12):
-            state[i, j] = s[j]
-        min_clearance[i] = clear
-        min_z[i] = low
+            _rk4_block(W, m, closed, Kt, Lt, Pt, dt)
+            for k in range(m):
+                i = lo + k
+                if not alive[i]:
+                    continue
+                env = i // agents_per_env
+                for j in range(m_obs):
+                    if obstacle_mask[env, j]:
+                        dx = W[k] - obstacles[env, j, 0]
+                        dy = W[B + k] - obstacles[env, j, 1]
+                        d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
+                        if d < clear[k]:
+                            clear[k] = d
+                if W[2 * B + k] < low[k]:
+                    low[k] = W[2 * B + k]
+        for k in range(m):
+            i = lo + k
+            if alive[i]:
+                for j in range(12):
+                    state[i, j] = W[j * B + k]
+                min_clearance[i] = clear[k]
+                min_z[i] = low[k]
 
 
 _advance_serial, _advance_threaded = _serial_and_threaded(_advance)

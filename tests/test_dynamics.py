@@ -63,6 +63,32 @@ def test_step_agrees_with_solve_ivp_over_2_seconds_at_the_default_step():
         assert np.max(np.abs(out - ref.y[:, -1])) < 1e-5, trial
 
 
+def test_sincos_agrees_with_libm():
+    x = np.concatenate([np.linspace(-20.0, 20.0, 400_001), np.random.default_rng(5).uniform(-1e5, 1e5, 100_000),
+                        np.arange(-16, 17) * np.pi / 4])
+    s, c = D.sincos(x)
+    assert np.abs(s - np.sin(x)).max() <= 2.3e-16 and np.abs(c - np.cos(x)).max() <= 2.3e-16
+    big = np.abs(np.sin(x)) > 1e-3
+    assert np.all(np.abs(s - np.sin(x))[big] <= 2 * np.spacing(np.abs(np.sin(x)))[big])
+
+
+def test_compiled_rk4_is_the_numpy_equations_bit_for_bit():
+    """The vectorised kernel computes exactly what RK4 over the numpy eqs. 1-6 computes: same
+    operations in the same order, in SIMD lanes (most agents of a block) and out (the rest)."""
+    rng = np.random.default_rng(6)
+    s0 = random_states(rng, 200)
+    u = rng.normal(scale=0.05, size=(200, 4)) + [P.hover_thrust, 0, 0, 0]
+    h = 0.02
+    s = s0.copy()
+    for _ in range(3):
+        k1 = D.derivative(s, u, P)
+        k2 = D.derivative(s + 0.5 * h * k1, u, P)
+        k3 = D.derivative(s + 0.5 * h * k2, u, P)
+        k4 = D.derivative(s + h * k3, u, P)
+        s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    assert np.array_equal(D.step(s0, u, P, dt=h, substeps=3), s)
+
+
 def test_rk4_is_fourth_order():
     s0 = np.zeros(12)
     s0[9:12] = (1.0, -0.5, 0.3)
