@@ -19,7 +19,7 @@ def test_suite_scenarios_are_registered():
     assert {formation_env.make_config(s).num_agents for s in SUITE} >= {3, 6}
 
 
-@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix"])
+@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix", "train_traps"])
 def test_generated_layouts_follow_the_seed_and_keep_starts_clear(name):
     cfg = formation_env.make_config(name)
     core = FormationCore(cfg, 6)
@@ -42,6 +42,26 @@ def test_obstacle_field_respects_counts_radii_and_gaps():
         assert 5 <= len(o) <= 9 and np.all((o[:, 2] >= 0.2) & (o[:, 2] <= 0.4))
         d = np.linalg.norm(o[:, None, :2] - o[None, :, :2], axis=-1) - o[:, None, 2] - o[None, :, 2]
         assert (d + np.eye(len(o)) * 9).min() >= 0.5
+
+
+@pytest.mark.parametrize("kind", ["wall", "u"])
+def test_trap_fields_are_closed_walls_and_cups_of_their_size(kind):
+    from formation_env.scenarios.suite import TrapField
+
+    f = TrapField(kind)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        o = f(rng)
+        assert 0 < len(o) <= f.max_count and np.all(o[:, 2] == 0.3)
+        gaps = np.linalg.norm(np.diff(o[:, :2], axis=0), axis=-1)
+        assert gaps.max() <= 0.45 + 1e-9  # in order along the wall or the U, cylinders overlap: no way through
+        back = o[np.isclose(o[:, 0], o[:, 0].max())]
+        assert f.width[0] - 1e-9 <= np.ptp(back[:, 1]) <= f.width[1] + 1e-9
+        if kind == "u":
+            assert f.depth[0] - 1e-9 <= np.ptp(o[:, 0]) <= f.depth[1] + 1e-9
+            assert np.all(o[:, 0] <= o[:, 0].max() + 1e-9)  # open toward the formation (-x)
+    with pytest.raises(ValueError, match="'wall' or 'u'"):
+        TrapField("v")
 
 
 def test_apf_is_stuck_in_its_local_minima():

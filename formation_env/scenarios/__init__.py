@@ -24,6 +24,7 @@ _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "narrow_gap": suite.narrow_gap,
     "v_forest": suite.v_forest,
     "train_mix": suite.train_mix,
+    "train_traps": suite.train_traps,
 }
 # The benchmark suite: the scenarios reference scores are published for.
 SUITE = ("paper_obstacle", "forest", "forest_dense", "forest_6", "wall", "u_trap", "narrow_gap", "v_forest",

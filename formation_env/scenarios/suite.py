@@ -133,19 +133,54 @@ def v_forest() -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
+class TrapField:
+    """APF's local minima with a new geometry every reset, for training: a wall across the path
+    (``kind="wall"``) or a U open toward the formation (``kind="u"``), of cylinders of 0.3 m
+    radius every 0.45 m (no gap to pass). Uniform ranges: ``x`` of the wall or of the U's back,
+    ``y`` of its centre, ``width`` (wall length, or the U's width between arm centres) and
+    ``depth`` (the U's arms)."""
+
+    kind: str = "u"
+    x: tuple[float, float] = (5.5, 7.5)
+    y: tuple[float, float] = (-1.5, 1.5)
+    width: tuple[float, float] = (2.0, 4.0)
+    depth: tuple[float, float] = (1.0, 2.5)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("wall", "u"):
+            raise ValueError(f"TrapField.kind must be 'wall' or 'u', got {self.kind!r}")
+
+    @property
+    def max_count(self) -> int:
+        arms = 2 * int(np.ceil(self.depth[1] / 0.45)) if self.kind == "u" else 0
+        return int(np.ceil(self.width[1] / 0.45)) + 1 + arms
+
+    def __call__(self, rng: np.random.Generator) -> np.ndarray:
+        x, y = rng.uniform(*self.x), rng.uniform(*self.y)
+        half = 0.5 * rng.uniform(*self.width)
+        back = _row(x, y - half, x, y + half, 0.3, 0.45)
+        if self.kind == "wall":
+            return np.array(back)
+        depth = rng.uniform(*self.depth)
+        arm0 = _row(x - depth, y - half, x, y - half, 0.3, 0.45)[:-1]
+        arm1 = _row(x, y + half, x - depth, y + half, 0.3, 0.45)[1:]
+        return np.array(arm0 + back + arm1)  # in order along the U
+
+
+@dataclass(frozen=True)
 class Mixture:
     """One of several layouts per reset, for training across the suite: ``layouts`` holds static
-    obstacle tuples or ObstacleFields."""
+    obstacle tuples or generators (ObstacleField, TrapField)."""
 
     layouts: tuple
 
     @property
     def max_count(self) -> int:
-        return max(l.max_count if isinstance(l, ObstacleField) else len(l) for l in self.layouts)
+        return max(l.max_count if callable(l) else len(l) for l in self.layouts)
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
         pick = self.layouts[int(rng.integers(len(self.layouts)))]
-        return pick(rng) if isinstance(pick, ObstacleField) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
+        return pick(rng) if callable(pick) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
 
 
 def train_mix() -> dict[str, Any]:
@@ -154,4 +189,14 @@ def train_mix() -> dict[str, Any]:
     from formation_env.scenarios.paper import PAPER_OBSTACLES
 
     m = Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP))
+    return _base(obstacles=m, max_obstacles=m.max_count)
+
+
+def train_traps() -> dict[str, Any]:
+    """For training: ``train_mix``'s layouts plus walls and U's of random size and place (a
+    curriculum of local minima by variety: shallow or offset traps are easier to leave)."""
+    from formation_env.scenarios.paper import PAPER_OBSTACLES
+
+    m = Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP,
+                 TrapField("wall", width=(3.0, 6.0)), TrapField("u")))
     return _base(obstacles=m, max_obstacles=m.max_count)
