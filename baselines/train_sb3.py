@@ -174,6 +174,16 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     return meta
 
 
+def _json_object(ap: argparse.ArgumentParser, flag: str, text: str) -> dict:
+    try:
+        value = json.loads(text) if text else {}
+    except json.JSONDecodeError as e:
+        ap.error(f"{flag} must be a JSON object: {e}")
+    if not isinstance(value, dict):
+        ap.error(f"{flag} must be a JSON object, got {text!r}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.train_sb3", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -195,6 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="stop (and save) after this much wall time, whatever --timesteps says (0: no limit)")
     ap.add_argument("--reward", default="", metavar="K=V,...",
                     help="reward weights for training only, e.g. formation_scale=0.3,collision=30")
+    ap.add_argument("--env", default="", metavar="JSON",
+                    help='env settings over the training defaults, e.g. \'{"num_obstacles_observed": 8}\'')
     ap.add_argument("--hyper", default="", metavar="JSON",
                     help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'')
     ap.add_argument("--no-progress", action="store_true")
@@ -207,17 +219,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         reward = {k: float(v) for k, v in (kv.split("=") for kv in args.reward.split(",") if kv)}
     except ValueError:
         ap.error(f"--reward must be KEY=VALUE pairs separated by commas, got {args.reward!r}")
-    try:
-        hyper = json.loads(args.hyper) if args.hyper else {}
-    except json.JSONDecodeError as e:
-        ap.error(f"--hyper must be a JSON object: {e}")
-    if not isinstance(hyper, dict):
-        ap.error(f"--hyper must be a JSON object, got {args.hyper!r}")
+    hyper, env = (_json_object(ap, flag, text) for flag, text in (("--hyper", args.hyper), ("--env", args.env)))
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
               args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
-              {"action_type": args.action_type}, hyper=hyper, command=command, reward=reward,
+              {"action_type": args.action_type, **env}, hyper=hyper, command=command, reward=reward,
               max_minutes=args.max_minutes)
     except (TypeError, ValueError) as e:
         ap.error(str(e))
