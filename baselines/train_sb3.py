@@ -138,11 +138,11 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     cfg = make_config(scenario, **env_settings)
     # Training may shape the reward; evaluation always scores with the env's default reward.
     train_settings = {**env_settings, **({"reward": reward} if reward else {})}
-    venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **train_settings)), gamma=DEFAULTS[algo]["gamma"])
-    venv.seed(seed)
     params = {**DEFAULTS[algo], **(hyper or {})}
     if hyper and "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
         params["policy_kwargs"] = {**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]}
+    venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **train_settings)), gamma=params["gamma"])
+    venv.seed(seed)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=os.path.join(out, "tb"), **params)
     history: list = []
