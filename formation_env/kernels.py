@@ -154,18 +154,18 @@ def _command(actions, i, mode, scale, offset, state):
     return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
 
 
-def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+def _advance(state, actions, mode, scale, offset, live, agents_per_env, obstacles, obstacle_mask, quad_radius,
              P, K, L, dt, substeps, min_clearance, min_z):
     """Advance every live agent by ``substeps`` RK4 steps of ``dt``, in place.
 
     ``state`` (n, 12); ``actions`` (n, A) mapped to commands by ``mode``, ``scale`` and ``offset``
-    (see the module docstring); ``alive`` (n,); agent ``i`` lives in env ``i // agents_per_env``
+    (see the module docstring); ``live`` the indices of the agents to advance, ascending (the
+    others are left as they are); agent ``i`` lives in env ``i // agents_per_env``
     whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where ``obstacle_mask[env]``.
     Writes the smallest horizontal surface clearance to any obstacle and the lowest altitude seen
-    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,). Agents not alive are
-    integrated with their block and discarded: their rows are left as they were.
+    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
     """
-    n = state.shape[0]
+    n = live.shape[0]
     m_obs = obstacles.shape[1]
     B = BLOCK
     # Parameters as tuples: values, not memory the loop would have to reload.
@@ -180,7 +180,7 @@ def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacl
         clear = np.full(B, np.inf)
         low = np.full(B, np.inf)
         for k in range(m):
-            i = lo + k
+            i = live[lo + k]
             for j in range(12):
                 W[j * B + k] = state[i, j]
             c = _command(actions, i, mode, scale, offset, state)
@@ -189,10 +189,7 @@ def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacl
         for _ in range(substeps):
             _rk4_block(W, m, closed, Kt, Lt, Pt, dt)
             for k in range(m):
-                i = lo + k
-                if not alive[i]:
-                    continue
-                env = i // agents_per_env
+                env = live[lo + k] // agents_per_env
                 for j in range(m_obs):
                     if obstacle_mask[env, j]:
                         dx = W[k] - obstacles[env, j, 0]
@@ -203,12 +200,11 @@ def _advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacl
                 if W[2 * B + k] < low[k]:
                     low[k] = W[2 * B + k]
         for k in range(m):
-            i = lo + k
-            if alive[i]:
-                for j in range(12):
-                    state[i, j] = W[j * B + k]
-                min_clearance[i] = clear[k]
-                min_z[i] = low[k]
+            i = live[lo + k]
+            for j in range(12):
+                state[i, j] = W[j * B + k]
+            min_clearance[i] = clear[k]
+            min_z[i] = low[k]
 
 
 _advance_serial, _advance_threaded = _serial_and_threaded(_advance)
@@ -216,12 +212,15 @@ _advance_serial, _advance_threaded = _serial_and_threaded(_advance)
 
 def advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
             P, K, L, dt, substeps):
-    """Dispatch to the serial or threaded loop; returns ``(min_clearance, min_z)``, each (n,)."""
+    """Advance the agents where ``alive`` (n,) holds (the others are left as they are), through
+    the serial or the threaded loop; returns ``(min_clearance, min_z)``, each (n,), inf for the
+    agents left alone."""
     n = state.shape[0]
     min_clearance = np.full(n, np.inf)
     min_z = np.full(n, np.inf)
-    fn = _advance_threaded if n >= PARALLEL_THRESHOLD else _advance_serial
-    fn(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
+    live = np.flatnonzero(alive)  # only the live agents fill the blocks
+    fn = _advance_threaded if live.shape[0] >= PARALLEL_THRESHOLD else _advance_serial
+    fn(state, actions, mode, scale, offset, live, agents_per_env, obstacles, obstacle_mask, quad_radius,
        P, K, L, dt, substeps, min_clearance, min_z)
     return min_clearance, min_z
 

@@ -148,3 +148,20 @@ def test_bad_step_and_params_raise():
         D.step(np.zeros(12), np.zeros(4), P, dt=0.01, substeps=0)
     with pytest.raises(ValueError, match="mass"):
         D.QuadParams(mass=-1.0)
+
+
+def test_advance_moves_only_the_live_agents_and_each_as_alone():
+    from formation_env import kernels
+
+    rng = np.random.default_rng(7)
+    n = 150  # three blocks, the last one partial
+    s0 = random_states(rng, n)
+    u = rng.normal(scale=0.05, size=(n, 4)) + [P.hover_thrust, 0, 0, 0]
+    alive = rng.random(n) < 0.6
+    s = s0.copy()
+    args = (kernels.RAW, kernels._UNIT, kernels._ZERO)
+    rest = (1, kernels._NO_OBSTACLES, kernels._NO_MASK, 0.0, P.as_array(), kernels._NO_GAINS, kernels._NO_LIMITS, 0.02, 5)
+    clear, low = kernels.advance(s, u, *args, alive, *rest)
+    assert np.array_equal(s[~alive], s0[~alive]) and np.all(np.isinf(low[~alive]))
+    assert np.array_equal(s[alive], D.step(s0[alive], u[alive], P, dt=0.02, substeps=5))
+    assert np.all(np.isfinite(low[alive])) and np.all(np.isinf(clear))  # no obstacles: no clearance
