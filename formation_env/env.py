@@ -60,7 +60,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     ## Observation Space
 
     ``Box(low, high, (D,), float32)`` per agent, ``D = 16 + 7 K + 4 M`` (``K`` neighbour slots,
-    default ``min(N-1, 6)``; ``M`` obstacle slots, default 4). Earth frame, relative to the agent:
+    default ``min(N-1, 6)``; ``M`` obstacle slots, default 4), plus 4 for ``apf_residual``. Earth
+    frame, relative to the agent:
 
     | index | quantity | frame | unit |
     |---|---|---|---|
@@ -76,7 +77,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     | 16+7K+4j .. +1 | obstacle j: centre minus own position (x, y) | earth | m |
     | 16+7K+4j+2 | obstacle j: radius | - | m |
     | 16+7K+4j+3 | obstacle j present (1) or empty (0) | - | - |
+    | G .. G+2 | ``apf_residual`` only: the APF + PD setpoint the action corrects, minus own position | earth | m |
+    | G+3 | ``apf_residual`` only: the correction acts (1, the APF search runs) or not (0) | - | - |
 
+    (``G = 16 + 7K + 4M``.)
     Neighbours: other live quadrotors with centres within ``sensing_radius`` (2 m), nearest first.
     Obstacles: those whose surface lies within ``sensing_radius``, nearest first. Empty slots are
     zeros. Values are clipped to the space's bounds. :class:`formation_env.observations.ObservationLayout`
