@@ -93,3 +93,28 @@ def test_apf_residual_with_zero_correction_is_the_paper_policy():
     core = FormationCore(res, 2)
     o = core.reset(seeds=[0, 1])
     assert np.all(APFPDPolicy(res).act(o) == 0)
+
+
+def test_apf_residual_observes_the_setpoint_it_corrects():
+    """Its last four entries are the APF + PD setpoint the env adds the correction to (relative to
+    the quadrotor) and whether the correction acts; dead agents see zeros."""
+    from formation_env.core import FormationCore
+    from formation_env.guidance import apf_setpoint, lead_time
+
+    cfg = make_config("forest", action_type="apf_residual")
+    layout = cfg.observation_layout
+    assert layout.guidance and layout.dim == make_config("forest").observation_layout.dim + 4
+    core = FormationCore(cfg, 8)
+    obs = core.reset(seeds=range(8))
+    g = layout.guidance_slice
+    saw_near = False
+    for _ in range(120):
+        base, near = apf_setpoint(obs, layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains), True)
+        assert np.array_equal(obs[..., g][..., :3], base.astype(np.float32)) and np.array_equal(obs[..., g][..., 3], near)
+        saw_near |= bool(near[core.alive].any())
+        r = core.step(np.zeros(core.alive.shape + (3,)))
+        obs = r.obs
+        assert np.all(obs[~r.active] == 0)
+        if r.done.any():
+            obs = core.reset(mask=r.done)
+    assert saw_near
