@@ -276,27 +276,36 @@ class FormationCore:
         Never NaN: a time to goal never reached, a clearance with no obstacle, an error with no
         agent left are ``inf``.
         """
+        return self.episode_metrics_of([env])[0]
+
+    def episode_metrics_of(self, envs: Sequence[int] | NDArray) -> list[dict[str, float]]:
+        """:meth:`episode_metrics` of several environments at once (one dict each, in order)."""
+        envs = np.asarray(envs, dtype=np.int64)
         c = self.config
-        final = float(_formation_error(self._last_err[env : env + 1])[0])
-        sq, count, pairs, ret, min_clear = (a[env] for a in self._acc)
-        f = self._flags[env]
+        final = _formation_error(self._last_err[envs])
+        sq, count, pairs, ret, min_clear = (a[envs] for a in self._acc)
+        f = self._flags[envs]
         collided = (f & 3) != 0
         crashed = (f & 12) != 0
-        complete = self.path.duration == np.inf or self.time()[env] >= self.path.duration - 1e-9
-        success = bool(not collided.any() and not crashed.any() and complete and final < c.success_tolerance)
-        return {
-            "success": float(success),
-            "obstacle_collisions": float(((f & 1) != 0).sum()),
-            "agents_collided": float(collided.sum()),
-            "inter_agent_collisions": float(pairs),
-            "crashes": float(crashed.sum()),
-            "formation_rmse": float(np.sqrt(sq / count)) if count else float("inf"),
+        complete = np.full(len(envs), self.path.duration == np.inf) | (self.time()[envs] >= self.path.duration - 1e-9)
+        success = ~collided.any(axis=1) & ~crashed.any(axis=1) & complete & (final < c.success_tolerance)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rmse = np.where(count > 0, np.sqrt(sq / np.maximum(count, 1.0)), np.inf)
+        columns = {
+            "success": success.astype(float),
+            "obstacle_collisions": ((f & 1) != 0).sum(axis=1).astype(float),
+            "agents_collided": collided.sum(axis=1).astype(float),
+            "inter_agent_collisions": pairs,
+            "crashes": crashed.sum(axis=1).astype(float),
+            "formation_rmse": rmse,
             "final_formation_error": final,
-            "min_obstacle_clearance": float(min_clear),
-            "time_to_goal": float(self._goal_time[env]),
-            "return": float(ret),
-            "length": float(self.steps[env]),
+            "min_obstacle_clearance": min_clear,
+            "time_to_goal": self._goal_time[envs],
+            "return": ret,
+            "length": self.steps[envs].astype(float),
         }
+        keys = list(columns)
+        return [dict(zip(keys, row)) for row in zip(*(np.asarray(v, dtype=float).tolist() for v in columns.values()))]
 
     def global_state(self) -> NDArray[np.float32]:
         """Centralised-critic state (B, S): every agent's 12-d state (dead agents zero), alive

@@ -154,8 +154,10 @@ class FormationVecEnv(VecEnv):
             info_arr[dormant] = _DORMANT_INFO
         infos: list[dict[str, Any]] = info_arr.tolist()
         # The core's observation of an agent already out of the episode is zeros: the absorbing one.
-        for k in np.flatnonzero(dones):
-            info = {"terminal_observation": obs[k].copy(), "TimeLimit.truncated": bool(truncated[k])}
+        done_idx = np.flatnonzero(dones)
+        terminal = obs[done_idx]  # a copy (fancy indexing): its rows stay as they are now
+        for j, k in enumerate(done_idx.tolist()):
+            info = {"terminal_observation": terminal[j], "TimeLimit.truncated": bool(truncated[k])}
             if dormant is not None and dormant[k]:
                 info["active"] = False
             infos[k] = info
@@ -164,8 +166,8 @@ class FormationVecEnv(VecEnv):
             if just_ended.any():
                 obs[just_ended] = 0.0
         if env_done.any():
-            for e in np.flatnonzero(env_done):
-                metrics = self.core.episode_metrics(e)
+            ended_envs = np.flatnonzero(env_done)
+            for e, metrics in zip(ended_envs.tolist(), self.core.episode_metrics_of(ended_envs)):
                 for k in range(e * n, (e + 1) * n):
                     infos[k]["formation_episode"] = metrics
             # The core's reset returns the whole batch: these observations, the reset rows replaced.

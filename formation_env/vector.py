@@ -157,7 +157,7 @@ class FormationVectorEnv(VectorEnv):
                 final[e] = obs[e].copy()
             infos["final_obs"] = final
             infos["_final_obs"] = done.copy()
-            metrics = [self.core.episode_metrics(e) for e in idx]
+            metrics = self.core.episode_metrics_of(idx)
             infos["episode"] = {k: np.zeros(self.num_envs) for k in metrics[0]}
             for e, m in zip(idx, metrics):
                 for k, v in m.items():
