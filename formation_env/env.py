@@ -197,21 +197,19 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
         episode = self.core.episode_metrics(0) if r.done[0] else None
+        # Python lists of this env's row once: indexing them is cheaper than numpy scalars per agent.
+        reward, terminated, truncated = r.reward[0].tolist(), r.terminated[0].tolist(), bool(r.truncated[0])
+        terms = {k: v[0].tolist() for k, v in r.terms.items()}
+        flags = {"slot_error": r.slot_error[0].tolist(), "clearance": r.clearance[0].tolist(),
+                 "obstacle_collision": r.obstacle_collision[0].tolist(), "agent_collision": r.agent_collision[0].tolist(),
+                 "crashed": r.crashed[0].tolist(), "out_of_bounds": r.out_of_bounds[0].tolist()}
         for a in acting:
             i = self._index[a]
             obs[a] = r.obs[0, i]
-            rew[a] = float(r.reward[0, i])
-            term[a] = bool(r.terminated[0, i])
-            trunc[a] = bool(r.truncated[0]) and not term[a]
-            info = {
-                "reward_terms": {k: float(v[0, i]) for k, v in r.terms.items()},
-                "slot_error": float(r.slot_error[0, i]),
-                "clearance": float(r.clearance[0, i]),
-                "obstacle_collision": bool(r.obstacle_collision[0, i]),
-                "agent_collision": bool(r.agent_collision[0, i]),
-                "crashed": bool(r.crashed[0, i]),
-                "out_of_bounds": bool(r.out_of_bounds[0, i]),
-            }
+            rew[a] = reward[i]
+            term[a] = terminated[i]
+            trunc[a] = truncated and not term[a]
+            info = {"reward_terms": {k: v[i] for k, v in terms.items()}, **{k: v[i] for k, v in flags.items()}}
             if episode is not None:
                 info["episode"] = episode
             infos[a] = info
