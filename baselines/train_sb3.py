@@ -1,6 +1,6 @@
 """Train a shared-parameter SB3 policy (PPO or SAC) on formation_env.
 
-    python -m baselines.train_sb3 --algo ppo --scenario train_mix --timesteps 3000000 --out runs/ppo
+    python -m baselines.train_sb3 --algo ppo --scenario train_traps --timesteps 3000000 --out runs/ppo
 
 One policy drives every quadrotor (``formation_env.sb3.make_vec_env``: a slot per environment and
 agent), on observations and rewards normalised by SB3's ``VecNormalize``. Writes to ``--out``:
@@ -188,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.train_sb3", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algo", choices=sorted(DEFAULTS), default="ppo")
-    ap.add_argument("--scenario", default="train_mix", help="scenario to train on (default train_mix)")
+    ap.add_argument("--scenario", default="train_traps", help="scenario to train on (default train_traps)")
     ap.add_argument("--timesteps", type=int, default=3_000_000, help="agent transitions in all")
     ap.add_argument("--num-envs", type=int, default=32, help="formations stepped together (slots = envs x agents)")
     ap.add_argument("--seed", type=int, default=0)

@@ -71,14 +71,17 @@ def test_shipped_model_beats_random_and_meets_its_recorded_scores():
     assert meta["training_seconds"] <= 30 * 60
     with open(os.path.join(ROOT, "docs", "reference_scores.json")) as f:
         ref = json.load(f)
-    n = 50  # the first half of the recorded episodes: each mean must fall in the recorded interval
-    for scen in ("paper_obstacle", "forest", "wall"):
+    n = 50  # the first quarter of the recorded episodes
+    widen = np.sqrt(ref["episodes"] / n)  # an interval of n episodes is this much wider
+    for scen in ("paper_obstacle", "forest", "wall", "u_trap"):
         model = ev.evaluate(SHIPPED, scen, n, EVAL_SEED_BASE)["summary"]
         rand = ev.evaluate("random", scen, n, EVAL_SEED_BASE)["summary"]
         assert model["return"]["mean"] > rand["return"]["mean"]
         rec = ref["results"][scen][refs.SHIPPED_MODEL]
         for m in ("success", "agents_collided", "formation_rmse"):
-            assert rec[m]["low"] - 1e-9 <= model[m]["mean"] <= rec[m]["high"] + 1e-9, (scen, m)
+            mean, low, high = rec[m]["mean"], rec[m]["low"], rec[m]["high"]
+            lo, hi = mean - widen * (mean - low), mean + widen * (high - mean)
+            assert lo - 1e-9 <= model[m]["mean"] <= hi + 1e-9, (scen, m, model[m]["mean"], (lo, hi))
 
 
 @pytest.mark.skipif(not os.path.exists(os.path.join(ROOT, "docs", "reference_scores.json")), reason="no scores yet")
