@@ -8,7 +8,7 @@ fast-math, no libm: sin and cos are :func:`formation_env.dynamics.sincos`), so a
 trajectory does not depend on the batch, block or lane it sits in (serial and threaded loops give
 the same bits), and the kernel equals the numpy evaluation of the same equations bit for bit.
 
-Three modes of command, per call, from the actions ``a`` (n, A):
+Four modes of command, per call, from the actions ``a`` (n, A):
 
 * ``RAW``: ``a`` are ``u1..u4`` (N, N·m), held over the call (zero-order hold).
 * ``THRUST_TORQUE``: ``u = offset + clip(a, -1, 1) * scale``, held over the call.
