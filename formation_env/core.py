@@ -104,10 +104,12 @@ class FormationCore:
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
         self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
-        # apf_residual: the APF + PD setpoint (relative, (B, N, 3)) and whether the correction acts
-        # ((B, N)), made from the last observation (which shows them) for the next step.
-        self._base = np.zeros((b, n, 3))
-        self._near = np.zeros((b, n), dtype=bool)
+        # apf_residual: what the APF search made of the last observation (which shows the first two),
+        # for the next step: the setpoint relative to the quadrotor (B, N, 3), whether the correction
+        # acts (B, N), and the sensed repulsors (positions (B, N, R, 2), contact radii and presence).
+        r = self.layout.num_neighbors + self.layout.num_obstacles
+        self._guidance = (np.zeros((b, n, 3)), np.zeros((b, n), dtype=bool), np.zeros((b, n, r, 2)),
+                          np.zeros((b, n, r)), np.zeros((b, n, r), dtype=bool))
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
@@ -176,7 +178,8 @@ class FormationCore:
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
         if self.layout.guidance:
-            self._base[idx], self._near[idx] = self._guide(obs)
+            for cached, new in zip(self._guidance, self._guide(obs)):
+                cached[idx] = new
         self._last_err[idx] = err
         full = self._obs.copy()
         full[idx] = obs
@@ -198,17 +201,19 @@ class FormationCore:
             self._guide(obs)
         return obs
 
-    def _guide(self, obs: NDArray[np.float32]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    def _guide(self, obs: NDArray[np.float32]) -> tuple[NDArray, ...]:
         """apf_residual: the APF + PD setpoint of each observation and whether the correction acts
-        (the AP search runs: a repulsor is near), written into the observation's guidance entries.
-        Agents not sensed (all-zero observations) get a zero setpoint and no correction."""
+        (the AP search runs: a repulsor is near), written into the observation's guidance entries;
+        returns them and the repulsors they came from (see ``self._guidance``). Agents not sensed
+        (all-zero observations) get a zero setpoint and no correction."""
         c = self.config
-        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True)
+        reps = repulsors(obs, self.layout, c.quad_radius)
+        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps)
         g = self.layout.guidance_slice
         low, high = self.layout._bounds
         obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
         obs[..., g.start + 3] = near
-        return base, near
+        return (base, near, *reps)
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
@@ -228,10 +233,10 @@ class FormationCore:
             # entries), corrected. The correction acts where the AP search runs (a repulsor near);
             # elsewhere the setpoint is the baseline's, so that the formation's precision at its slots
             # is the baseline's too.
-            base, near = self._base, self._near
+            base, near, *reps = self._guidance
             setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual * near[..., None]
             if c.residual_safety:  # the APF's own admissibility, applied to the corrected setpoint
-                setpoint = safe_setpoint(repulsors(self._obs, self.layout, c.quad_radius), c.apf, setpoint, base)
+                setpoint = safe_setpoint(tuple(reps), c.apf, setpoint, base)
             flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
         else:
             flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)
@@ -249,7 +254,7 @@ class FormationCore:
             self._bounds, self._W, self._acc)
         obs = obs.reshape(b, n, -1)
         if self.layout.guidance:
-            self._base, self._near = self._guide(obs)
+            self._guidance = self._guide(obs)
         flags = flags.reshape(b, n)
         terminated = flags != 0
         self._flags |= flags

@@ -17,6 +17,10 @@ from formation_env.render import RenderMixin
 RENDER_MODES = ("human", "rgb_array")
 
 
+# StepResult fields reported per agent in its info, under the same names.
+_AGENT_INFO = ("slot_error", "clearance", "obstacle_collision", "agent_collision", "crashed", "out_of_bounds")
+
+
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
     """One agent's action as a float array of shape (dim,); raises on a wrong shape (the caller
     checks for NaN and inf, once for all agents)."""
@@ -200,9 +204,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         # Python lists of this env's row once: indexing them is cheaper than numpy scalars per agent.
         reward, terminated, truncated = r.reward[0].tolist(), r.terminated[0].tolist(), bool(r.truncated[0])
         terms = {k: v[0].tolist() for k, v in r.terms.items()}
-        flags = {"slot_error": r.slot_error[0].tolist(), "clearance": r.clearance[0].tolist(),
-                 "obstacle_collision": r.obstacle_collision[0].tolist(), "agent_collision": r.agent_collision[0].tolist(),
-                 "crashed": r.crashed[0].tolist(), "out_of_bounds": r.out_of_bounds[0].tolist()}
+        flags = {k: getattr(r, k)[0].tolist() for k in _AGENT_INFO}
         for a in acting:
             i = self._index[a]
             obs[a] = r.obs[0, i]
