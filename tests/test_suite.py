@@ -19,7 +19,7 @@ def test_suite_scenarios_are_registered():
     assert {formation_env.make_config(s).num_agents for s in SUITE} >= {3, 6}
 
 
-@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix", "train_traps"])
+@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix", "train_traps", "train_woods"])
 def test_generated_layouts_follow_the_seed_and_keep_starts_clear(name):
     cfg = formation_env.make_config(name)
     core = FormationCore(cfg, 6)
@@ -62,6 +62,22 @@ def test_trap_fields_are_closed_walls_and_cups_of_their_size(kind):
             assert np.all(o[:, 0] <= o[:, 0].max() + 1e-9)  # open toward the formation (-x)
     with pytest.raises(ValueError, match="'wall' or 'u'"):
         TrapField("v")
+
+
+def test_mixture_draws_layouts_by_weight():
+    from formation_env.scenarios.suite import Mixture
+
+    a, b, c = ((1.0, 0.0, 0.1),), ((2.0, 0.0, 0.1),), ((3.0, 0.0, 0.1),)
+    rng = np.random.default_rng(0)
+    m = Mixture((a, b, c), weights=(1, 3, 0))
+    picks = np.array([m(rng)[0, 0] for _ in range(4000)])
+    assert not np.any(picks == 3.0)  # weight 0: never
+    assert abs(np.mean(picks == 2.0) - 0.75) < 0.03
+    woods = formation_env.make_config("train_woods").obstacles
+    assert sum(woods.weights[1:3]) / sum(woods.weights) == pytest.approx(0.4)  # the two forests
+    for bad in ((1, 2), (1, -1, 1), (0, 0, 0), (1, float("nan"), 1)):
+        with pytest.raises(ValueError, match="Mixture.weights must be 3"):
+            Mixture((a, b, c), weights=bad)
 
 
 def test_apf_is_stuck_in_its_local_minima():

@@ -25,6 +25,7 @@ _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "v_forest": suite.v_forest,
     "train_mix": suite.train_mix,
     "train_traps": suite.train_traps,
+    "train_woods": suite.train_woods,
 }
 # The benchmark suite: the scenarios reference scores are published for.
 SUITE = ("paper_obstacle", "forest", "forest_dense", "forest_6", "wall", "u_trap", "narrow_gap", "v_forest",

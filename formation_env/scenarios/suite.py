@@ -170,16 +170,29 @@ class TrapField:
 @dataclass(frozen=True)
 class Mixture:
     """One of several layouts per reset, for training across the suite: ``layouts`` holds static
-    obstacle tuples or generators (ObstacleField, TrapField)."""
+    obstacle tuples or generators (ObstacleField, TrapField); ``weights`` (relative, one per
+    layout) or ``None`` for equally likely."""
 
     layouts: tuple
+    weights: tuple | None = None
+
+    def __post_init__(self) -> None:
+        if self.weights is not None:
+            w = np.asarray(self.weights, dtype=np.float64)
+            if w.shape != (len(self.layouts),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+                raise ValueError(f"Mixture.weights must be {len(self.layouts)} non-negative finite numbers, "
+                                 f"not all zero; got {self.weights!r}")
 
     @property
     def max_count(self) -> int:
         return max(l.max_count if callable(l) else len(l) for l in self.layouts)
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        pick = self.layouts[int(rng.integers(len(self.layouts)))]
+        if self.weights is None:
+            pick = self.layouts[int(rng.integers(len(self.layouts)))]
+        else:
+            w = np.asarray(self.weights, dtype=np.float64)
+            pick = self.layouts[int(rng.choice(len(self.layouts), p=w / w.sum()))]
         return pick(rng) if callable(pick) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
 
 
@@ -195,8 +208,17 @@ def train_mix() -> dict[str, Any]:
 def train_traps() -> dict[str, Any]:
     """For training: ``train_mix``'s layouts plus walls and U's of random size and place (a
     curriculum of local minima by variety: shallow or offset traps are easier to leave)."""
+    return _base(obstacles=(m := _traps_mixture()), max_obstacles=m.max_count)
+
+
+def train_woods() -> dict[str, Any]:
+    """For training: ``train_traps``'s layouts with the two forests drawn twice as often (four
+    episodes in ten in a forest instead of two in eight)."""
+    return _base(obstacles=(m := _traps_mixture(weights=(1, 2, 2, 1, 1, 1, 1, 1))), max_obstacles=m.max_count)
+
+
+def _traps_mixture(weights: tuple | None = None) -> Mixture:
     from formation_env.scenarios.paper import PAPER_OBSTACLES
 
-    m = Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP,
-                 TrapField("wall", width=(3.0, 6.0)), TrapField("u")))
-    return _base(obstacles=m, max_obstacles=m.max_count)
+    return Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP,
+                    TrapField("wall", width=(3.0, 6.0)), TrapField("u")), weights)
