@@ -45,6 +45,11 @@ class StepResult:
     agent_collision: NDArray[np.bool_]  # (B, N)
     crashed: NDArray[np.bool_]  # (B, N): ground or flipped
     out_of_bounds: NDArray[np.bool_]  # (B, N)
+    # The same per-agent values packed (the fields above are views of these), for callers that read
+    # one environment's row of all of them: (8, B, N) slot_error, clearance, reward and the terms in
+    # TERMS order; (5, B, N) terminated, obstacle_collision, agent_collision, crashed, out_of_bounds.
+    real: NDArray[np.float64]
+    events: NDArray[np.bool_]
 
 
 class FormationCore:
@@ -59,6 +64,7 @@ class FormationCore:
         self.num_agents = n = c.num_agents
         self.path = c.path
         self.offsets = c.offsets()
+        self._offsets_xy = np.ascontiguousarray(self.offsets[:, :2])
         self.start = c.start_positions()
         self.layout = c.observation_layout
         self.action_dim = 4 if c.action_type == "thrust_torque" else 3
@@ -82,11 +88,15 @@ class FormationCore:
         d = self.path.duration
         self._goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
         self.rngs: list[np.random.Generator | None] = [None] * b
-        # Per-environment episode accumulators, updated by kernels.assess: squared slot errors and
-        # their count, touching pairs, mean reward, least obstacle clearance; and the OR of the
+        # Per-environment episode accumulators (5, B), updated by kernels.assess: squared slot errors
+        # and their count, touching pairs, mean reward, least obstacle clearance; and the OR of the
         # agents' end flags (bits: 1 obstacle, 2 agent, 4 crash, 8 out of bounds).
-        self._acc = (np.zeros(b), np.zeros(b), np.zeros(b), np.zeros(b), np.full(b, np.inf))
+        self._acc = np.zeros((5, b))
+        self._acc[4] = np.inf
         self._flags = np.zeros((b, n), dtype=np.int64)
+        # The kernels' scalars (see kernels._assess) and the scratch arrays every step reuses.
+        self._prm = np.array([c.altitude, c.sensing_radius, c.quad_radius, c.agent_dt, c.success_tolerance])
+        self._scratch = kernels.Scratch(b * n, self.layout.num_neighbors, self.layout.num_obstacles)
         self._W = weights_array(c.reward)
         if c.action_type in ("position", "apf_residual"):
             self._mode = kernels.POSITION
@@ -128,12 +138,15 @@ class FormationCore:
         return pos, vel
 
     # ------------------------------------------------------------------- reset
-    def reset(self, mask: NDArray | None = None, seeds: Sequence[int | None] | None = None) -> NDArray[np.float32]:
+    def reset(self, mask: NDArray | None = None, seeds: Sequence[int | None] | None = None,
+              in_place: bool = False) -> NDArray[np.float32]:
         """Start a new episode in the environments where ``mask`` (B,) holds (default: all).
 
         ``seeds`` (one per environment of the batch, or per masked one) reseeds their generators;
         ``None`` keeps a generator's stream going (or makes one from fresh entropy the first time).
-        Returns the observations (B, N, D) of the whole batch.
+        Returns the observations (B, N, D) of the whole batch: a new array, or with ``in_place``
+        the array the last ``step`` or ``reset`` returned, its reset rows overwritten (no copy of
+        the batch; for callers that are done with those rows).
         """
         b = self.num_envs
         mask = np.ones(b, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -170,9 +183,8 @@ class FormationCore:
         self.state[idx] = start
         self.alive[idx] = True
         self.steps[idx] = 0
-        for a in self._acc[:4]:
-            a[idx] = 0.0
-        self._acc[4][idx] = np.inf
+        self._acc[:4, idx] = 0.0
+        self._acc[4, idx] = np.inf
         self._flags[idx] = 0
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
@@ -181,7 +193,7 @@ class FormationCore:
             for cached, new in zip(self._guidance, self._guide(obs)):
                 cached[idx] = new
         self._last_err[idx] = err
-        full = self._obs.copy()
+        full = self._obs if in_place else self._obs.copy()
         full[idx] = obs
         self._obs = full
         return full
@@ -242,37 +254,27 @@ class FormationCore:
             flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)
         active = self.alive.copy()
         flat_active = active.reshape(-1)
+        state = self.state.reshape(b * n, 12)
         min_clear, min_z = kernels.advance(
-            self.state.reshape(b * n, 12), flat_actions, self._mode, self._scale, self._offset, flat_active, n,
-            self.obstacles, self.obstacle_mask, c.quad_radius, self._P, self._K, self._L, c.sim_dt, c.substeps)
+            state, flat_actions, self._mode, self._scale, self._offset, flat_active, n, self.obstacles,
+            self.obstacle_mask, c.quad_radius, self._P, self._K, self._L, c.sim_dt, c.substeps, self._scratch)
         self.steps += 1
-        low, high = self.layout._bounds
-        obs, slot_error, clearance, flags, terms, reward = kernels.assess(
-            self.state.reshape(b * n, 12), flat_active, self.leader(), self.offsets[:, :2], c.altitude,
-            self.obstacles, self.obstacle_mask, n, c.sensing_radius, self.layout.num_neighbors,
-            self.layout.num_obstacles, low, high, c.quad_radius, False, min_clear, min_z, actions.reshape(b * n, -1),
-            self._bounds, self._W, self._acc)
+        # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
+        # time to goal) in one compiled pass.
+        obs, real, events, env_out = kernels.assess(
+            state, flat_active, self._leader_table[self.steps], self._offsets_xy, self.obstacles, self.obstacle_mask,
+            n, self.layout.num_neighbors, self.layout.num_obstacles, self._prm, self.layout._bounds, min_clear, min_z,
+            actions.reshape(b * n, -1), self._bounds, self._W, self.alive.reshape(-1), self._flags.reshape(-1),
+            self._last_err.reshape(-1), self._acc, self.steps, self._goal_time, self.max_steps, self._goal_step,
+            self._scratch)
         obs = obs.reshape(b, n, -1)
         if self.layout.guidance:
             self._guidance = self._guide(obs)
-        flags = flags.reshape(b, n)
-        terminated = flags != 0
-        self._flags |= flags
-        self.alive &= ~terminated
-        truncated = self.steps >= self.max_steps
-        done = truncated | ~self.alive.any(axis=1)
-        slot_error = slot_error.reshape(b, n)
-        self._last_err = np.where(self.alive, slot_error, np.nan)
-        waiting = (self.steps >= self._goal_step) & np.isinf(self._goal_time)  # leader arrived, not yet formed
-        if waiting.any():
-            formed = _formation_error(self._last_err) < c.success_tolerance
-            newly = waiting & formed & self.alive.all(axis=1)
-            self._goal_time[newly] = self.time()[newly]
         self._obs = obs
-        terms = terms.reshape(b, n, len(TERMS))
-        return StepResult(obs, reward.reshape(b, n), {k: terms[..., i] for i, k in enumerate(TERMS)}, terminated,
-                          truncated, active, done, slot_error, clearance.reshape(b, n), (flags & 1) != 0,
-                          (flags & 2) != 0, (flags & 4) != 0, (flags & 8) != 0)
+        real = real.reshape(8, b, n)
+        events = events.reshape(5, b, n)
+        return StepResult(obs, real[2], dict(zip(TERMS, real[3:])), events[0], env_out[0], active, env_out[1],
+                          real[0], real[1], events[1], events[2], events[3], events[4], real, events)
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:

@@ -13,12 +13,15 @@ from pettingzoo import ParallelEnv
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
 from formation_env.render import RenderMixin
+from formation_env.rewards import TERMS
 
 RENDER_MODES = ("human", "rgb_array")
 
 
-# StepResult fields reported per agent in its info, under the same names.
+# StepResult fields reported per agent in its info, under the same names (in the order of
+# StepResult.real's rows 0-1 and StepResult.events' rows 1-4).
 _AGENT_INFO = ("slot_error", "clearance", "obstacle_collision", "agent_collision", "crashed", "out_of_bounds")
+_INFO_KEYS = ("reward_terms",) + _AGENT_INFO
 
 
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
@@ -201,17 +204,23 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
         episode = self.core.episode_metrics(0) if r.done[0] else None
-        # Python lists of this env's row once: indexing them is cheaper than numpy scalars per agent.
-        reward, terminated, truncated = r.reward[0].tolist(), r.terminated[0].tolist(), bool(r.truncated[0])
-        terms = {k: v[0].tolist() for k, v in r.terms.items()}
-        flags = {k: getattr(r, k)[0].tolist() for k in _AGENT_INFO}
+        # This env's row of every per-agent value as Python lists, in two calls: per-agent numpy
+        # scalars would cost more. real: slot_error, clearance, reward, the terms; events: terminated,
+        # then the four flags of _AGENT_INFO.
+        slot_error, clearance, reward, *terms = r.real[:, 0].tolist()
+        terminated, *flags = r.events[:, 0].tolist()
+        truncated = bool(r.truncated[0])
+        per_agent = list(zip(zip(*terms), slot_error, clearance, *flags))
+        obs0 = r.obs[0]
         for a in acting:
             i = self._index[a]
-            obs[a] = r.obs[0, i]
+            obs[a] = obs0[i]
             rew[a] = reward[i]
             term[a] = terminated[i]
             trunc[a] = truncated and not term[a]
-            info = {"reward_terms": {k: v[i] for k, v in terms.items()}, **{k: v[i] for k, v in flags.items()}}
+            row = per_agent[i]
+            info = dict(zip(_INFO_KEYS, row))
+            info["reward_terms"] = dict(zip(TERMS, row[0]))
             if episode is not None:
                 info["episode"] = episode
             infos[a] = info

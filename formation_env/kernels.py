@@ -19,7 +19,9 @@ Four modes of command, per call, from the actions ``a`` (n, A):
 
 After the physics, :func:`assess` does the rest of an agent step in one pass per environment:
 sensing (the observation vectors), collision and crash tests, the reward terms of
-:func:`formation_env.rewards.reward_terms`, and the episode accumulators.
+:func:`formation_env.rewards.reward_terms`, and the episode's bookkeeping (who is still flying,
+the accumulators of the episode metrics, the time to goal, done). :func:`sense` is the sensing
+alone. Arrays a batch reuses from step to step live in a :class:`Scratch`.
 """
 
 from __future__ import annotations
@@ -163,8 +165,10 @@ def _advance(state, actions, mode, scale, offset, live, agents_per_env, obstacle
     others are left as they are); agent ``i`` lives in env ``i // agents_per_env``
     whose cylinders are ``obstacles[env]`` (M, 3: x, y, radius) where ``obstacle_mask[env]``.
     Writes the smallest horizontal surface clearance to any obstacle and the lowest altitude seen
-    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,).
+    at the ends of the substeps into ``min_clearance`` and ``min_z`` (n,), inf for agents not live.
     """
+    min_clearance[:] = np.inf
+    min_z[:] = np.inf
     n = live.shape[0]
     m_obs = obstacles.shape[1]
     B = BLOCK
@@ -211,13 +215,15 @@ _advance_serial, _advance_threaded = _serial_and_threaded(_advance)
 
 
 def advance(state, actions, mode, scale, offset, alive, agents_per_env, obstacles, obstacle_mask, quad_radius,
-            P, K, L, dt, substeps):
+            P, K, L, dt, substeps, scratch=None):
     """Advance the agents where ``alive`` (n,) holds (the others are left as they are), through
     the serial or the threaded loop; returns ``(min_clearance, min_z)``, each (n,), inf for the
-    agents left alone."""
+    agents left alone: new arrays, or those of ``scratch`` (a :class:`Scratch`)."""
     n = state.shape[0]
-    min_clearance = np.full(n, np.inf)
-    min_z = np.full(n, np.inf)
+    if scratch is None:
+        min_clearance, min_z = np.empty(n), np.empty(n)
+    else:
+        min_clearance, min_z = scratch.min_clearance, scratch.min_z
     live = np.flatnonzero(alive)  # only the live agents fill the blocks
     fn = _advance_threaded if live.shape[0] >= PARALLEL_THRESHOLD else _advance_serial
     fn(state, actions, mode, scale, offset, live, agents_per_env, obstacles, obstacle_mask, quad_radius,
@@ -254,25 +260,32 @@ def _keep_nearest(best_d, best_j, k, d, j):
     best_j[q] = j
 
 
-def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
-            num_neighbors, num_obstacles, low, high, quad_radius, sense_only, min_clear, min_z, actions, bounds,
-            W, out, slot_error, clearance, flags, terms, reward, acc_sq, acc_n, acc_pairs, acc_ret, acc_clear,
-            nb_d, nb_j, ob_d, ob_j):
+def _assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles,
+            sense_only, prm, obs_bounds, min_clear, min_z, actions, bounds, W, alive, flag_acc, last_err, acc,
+            steps, goal_time, max_steps, goal_step, out, real, events, env_out, nb_d, nb_j, ob_d, ob_j):
     """Observations and, unless ``sense_only``, the rest of an agent step, one environment per iteration.
 
     Inputs: ``state`` (n, 12) with agent ``i`` in env ``i // agents_per_env``; ``sensed`` (n,) the
     agents that flew in the step (they are sensed, tested and rewarded); ``leader`` (B, 4) the
-    virtual leaders' ``x, y, vx, vy``; ``offsets`` (N, 2) the slots' offsets, flown at ``altitude``;
-    ``obstacles`` (B, M, 3) with ``obstacle_mask`` (B, M); ``min_clear``, ``min_z`` (n,) from
-    :func:`advance`; ``actions`` (n, A) the agents' own (clipped here for the effort term);
-    ``bounds`` (3, 2); ``W`` the reward weights.
+    virtual leaders' ``x, y, vx, vy``; ``offsets`` (N, 2) the slots' offsets; ``obstacles`` (B, M, 3)
+    with ``obstacle_mask`` (B, M); ``prm`` ``[altitude of the slots, sensing radius, quadrotor
+    radius, agent step (s), success tolerance (m)]``; ``obs_bounds`` (2, D) the observation's low
+    and high; ``min_clear``, ``min_z`` (n,) from :func:`advance`; ``actions`` (n, A) the agents' own
+    (clipped here for the effort term); ``bounds`` (3, 2); ``W`` the reward weights.
 
-    Writes per agent: ``out`` (n, D) float32 observations clipped to ``[low, high]`` (zeros for
-    agents not sensed); ``slot_error`` (m, inf if not sensed); ``clearance`` to the nearest
-    obstacle or quadrotor surface (m); ``flags`` bits 1 obstacle collision, 2 agent collision,
-    4 crash (ground or flip), 8 out of bounds; ``terms`` (n, 5) and ``reward``. Adds to the
-    per-environment accumulators (B,): squared slot errors and their count over the agents still
-    flying, touching pairs, the mean reward, and the least obstacle clearance. ``nb_d, nb_j, ob_d,
+    Writes per agent: ``out`` (n, D) float32 observations clipped to the bounds (zeros for agents
+    not sensed); ``real`` (8, n): the slot error (m, inf if not sensed), the clearance to the
+    nearest obstacle or quadrotor surface (m), the reward and its five terms; ``events`` (5, n):
+    terminated, obstacle collision, agent collision, crash (ground or flip), out of bounds.
+
+    The episode's bookkeeping, in place: ``alive`` (n,) loses the agents that ended, ``flag_acc``
+    (n,) ORs their end flags (bits 1 obstacle, 2 agent, 4 crash, 8 out of bounds), ``last_err``
+    (n,) holds the slot error of the agents still flying (NaN for the others); per environment,
+    ``acc`` (5, B) adds the squared slot errors and their count over the agents still flying, the
+    touching pairs, the mean reward, and keeps the least obstacle clearance; ``goal_time`` (B,)
+    gets the time (``steps * dt``) of the first step from ``goal_step`` on at which every agent
+    flies and the formation's RMS slot error is below the tolerance; ``env_out`` (2, B) gets
+    truncated (``steps >= max_steps``) and done (truncated, or no agent left). ``nb_d, nb_j, ob_d,
     ob_j`` are scratch rows (n, max(k, 1)) for the nearest-k insertion.
     """
     n = state.shape[0]
@@ -280,6 +293,9 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
     m_obs = obstacles.shape[1]
     k_nb = num_neighbors
     k_ob = num_obstacles
+    altitude, sensing_radius, quad_radius, dt, tolerance = prm[0], prm[1], prm[2], prm[3], prm[4]
+    low = obs_bounds[0]
+    high = obs_bounds[1]
     base_nb = 16
     base_ob = 16 + 7 * k_nb
     contact = 2.0 * quad_radius
@@ -292,12 +308,14 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
             if not sensed[i]:  # out of the episode: observes nothing, earns nothing
                 for c in range(o.shape[0]):
                     o[c] = 0.0
-                slot_error[i] = np.inf
-                clearance[i] = np.inf
-                flags[i] = 0
+                for c in range(8):
+                    real[c, i] = 0.0
                 for c in range(5):
-                    terms[i, c] = 0.0
-                reward[i] = 0.0
+                    events[c, i] = False
+                real[0, i] = np.inf
+                real[1, i] = np.inf
+                if not sense_only:
+                    last_err[i] = np.nan
                 continue
             slot = i - first
             px, py, pz = state[i, 0], state[i, 1], state[i, 2]
@@ -305,7 +323,7 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
             ey = leader[env, 1] + offsets[slot, 1] - py
             ez = altitude - pz
             err = np.sqrt(ex * ex + ey * ey + ez * ez)
-            slot_error[i] = err
+            real[0, i] = err
             own = (ex, ey, ez, state[i, 3], state[i, 4], state[i, 5], leader[env, 2], leader[env, 3], 0.0,
                    state[i, 6], state[i, 7], state[i, 8], state[i, 9], state[i, 10], state[i, 11], pz)
             for c in range(16):
@@ -379,9 +397,13 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
             elif not (bounds[0, 0] <= px <= bounds[0, 1] and bounds[1, 0] <= py <= bounds[1, 1]
                       and bounds[2, 0] <= pz <= bounds[2, 1]):
                 f |= 8
-            flags[i] = f
+            events[0, i] = f != 0
+            events[1, i] = (f & 1) != 0
+            events[2, i] = (f & 2) != 0
+            events[3, i] = (f & 4) != 0
+            events[4, i] = (f & 8) != 0
             clear = min(min_clear[i], nearest - contact)
-            clearance[i] = clear
+            real[1, i] = clear
             a_sq = 0.0
             for c in range(actions.shape[1]):
                 a = min(max(actions[i, c], -1.0), 1.0)
@@ -390,50 +412,87 @@ def _assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, 
             t = _reward_terms(True, err, (f & 3) != 0, (f & 12) != 0, a_sq, clear, W)
             total = t[0]
             for c in range(5):
-                terms[i, c] = t[c]
+                real[3 + c, i] = t[c]
                 if c > 0:
                     total += t[c]
-            reward[i] = total
+            real[2, i] = total
             ret += total
-            # Accumulators of the environment's episode.
-            acc_pairs[env] += touch
-            if min_clear[i] < acc_clear[env]:
-                acc_clear[env] = min_clear[i]
+            # The episode's bookkeeping.
+            flag_acc[i] |= f
+            acc[2, env] += touch
+            if min_clear[i] < acc[4, env]:
+                acc[4, env] = min_clear[i]
             if f == 0:
-                acc_sq[env] += err * err
-                acc_n[env] += 1.0
-        if not sense_only:
-            acc_ret[env] += ret / agents_per_env
+                acc[0, env] += err * err
+                acc[1, env] += 1.0
+                last_err[i] = err
+            else:
+                alive[i] = False
+                last_err[i] = np.nan
+        if sense_only:
+            continue
+        acc[3, env] += ret / agents_per_env
+        flying = 0
+        sq = 0.0
+        for i in range(first, first + agents_per_env):
+            if alive[i]:
+                flying += 1
+                sq += last_err[i] * last_err[i]
+        truncated = steps[env] >= max_steps
+        env_out[0, env] = truncated
+        env_out[1, env] = truncated or flying == 0
+        # The leader has arrived and the whole formation holds its slots: the time to goal.
+        if (steps[env] >= goal_step and goal_time[env] == np.inf and flying == agents_per_env
+                and np.sqrt(sq / flying) < tolerance):
+            goal_time[env] = steps[env] * dt
 
 
 _assess_serial, _assess_threaded = _serial_and_threaded(_assess)
 
 
-def assess(state, sensed, leader, offsets, altitude, obstacles, obstacle_mask, agents_per_env, sensing_radius,
-           num_neighbors, num_obstacles, low, high, quad_radius, sense_only=True, min_clear=None, min_z=None,
-           actions=None, bounds=None, W=None, acc=None):
-    """Run :func:`_assess`; returns ``(obs (n, D) float32, slot_error, clearance, flags, terms (n, 5), reward)``.
+class Scratch:
+    """Arrays a batch's steps reuse, sized once: the nearest-k rows of :func:`_assess` and the
+    clearance and altitude minima of :func:`advance`; none of them is in what the core's step returns."""
 
-    ``acc``: the five per-environment accumulator arrays (sq, n, pairs, ret, clear), updated in place.
-    """
+    def __init__(self, n: int, num_neighbors: int, num_obstacles: int):
+        kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
+        self.nearest = (np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)),
+                        np.empty((n, ko), dtype=np.int64))
+        self.min_clearance = np.empty(n)
+        self.min_z = np.empty(n)
+
+
+def sense(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles,
+          prm, obs_bounds):
+    """The observations (n, D) float32 and slot errors (n,) of :func:`_assess` alone (no step:
+    no tests, rewards or bookkeeping). ``prm`` as in :func:`_assess` (the first three are used)."""
     n = state.shape[0]
-    out = np.empty((n, low.shape[0]), dtype=np.float32)
-    slot_error = np.empty(n)
-    clearance = np.empty(n)
-    flags = np.zeros(n, dtype=np.int64)
-    terms = np.zeros((n, 5))
-    reward = np.zeros(n)
-    if sense_only:
-        b = n // agents_per_env
-        min_clear = min_z = np.zeros(n)
-        actions = np.zeros((n, 1))
-        bounds = np.zeros((3, 2))
-        W = np.ones(7)
-        acc = tuple(np.zeros(b) for _ in range(5))
-    kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
+    b = n // agents_per_env
+    out = np.empty((n, obs_bounds.shape[1]), dtype=np.float32)
+    real = np.empty((8, n))
     fn = _assess_threaded if n >= PARALLEL_THRESHOLD else _assess_serial
-    fn(state, sensed, leader, offsets, float(altitude), obstacles, obstacle_mask, agents_per_env,
-       float(sensing_radius), int(num_neighbors), int(num_obstacles), low, high, float(quad_radius), bool(sense_only),
-       min_clear, min_z, actions, bounds, W, out, slot_error, clearance, flags, terms, reward, *acc,
-       np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)), np.empty((n, ko), dtype=np.int64))
-    return out, slot_error, clearance, flags, terms, reward
+    none_f, none_b = np.zeros(n), np.zeros(n, dtype=np.bool_)
+    fn(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, int(num_neighbors),
+       int(num_obstacles), True, prm, obs_bounds, none_f, none_f, np.zeros((n, 1)), np.zeros((3, 2)), np.ones(7),
+       none_b, np.zeros(n, dtype=np.int64), none_f, np.zeros((5, b)), np.zeros(b, dtype=np.int64), np.zeros(b), 0, 0,
+       out, real, np.empty((5, n), dtype=np.bool_), np.empty((2, b), dtype=np.bool_),
+       *Scratch(n, num_neighbors, num_obstacles).nearest)
+    return out, real[0]
+
+
+def assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles,
+           prm, obs_bounds, min_clear, min_z, actions, bounds, W, alive, flag_acc, last_err, acc, steps, goal_time,
+           max_steps, goal_step, scratch):
+    """Run :func:`_assess` for a step (arguments as there; ``scratch`` a :class:`Scratch`); returns
+    the new arrays ``(obs (n, D) float32, real (8, n), events (5, n), env_out (2, B))``."""
+    n = state.shape[0]
+    b = n // agents_per_env
+    out = np.empty((n, obs_bounds.shape[1]), dtype=np.float32)
+    real = np.empty((8, n))
+    events = np.empty((5, n), dtype=np.bool_)
+    env_out = np.empty((2, b), dtype=np.bool_)
+    fn = _assess_threaded if n >= PARALLEL_THRESHOLD else _assess_serial
+    fn(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles, False,
+       prm, obs_bounds, min_clear, min_z, actions, bounds, W, alive, flag_acc, last_err, acc, steps, goal_time,
+       max_steps, goal_step, out, real, events, env_out, *scratch.nearest)
+    return out, real, events, env_out

@@ -97,7 +97,8 @@ class ObservationLayout:
         return low.copy(), high.copy()
 
     @functools.cached_property
-    def _bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    def _bounds(self) -> NDArray[np.float32]:
+        """Low and high (2, D), read-only."""
         r = self.sensing_radius
         own = np.array([50.0] * 3 + [20.0] * 3 + [10.0] * 3 + [np.pi] * 3 + [50.0] * 3 + [20.0])
         nb = np.tile([r, r, r, 40.0, 40.0, 40.0, 1.0], self.num_neighbors)
@@ -111,7 +112,9 @@ class ObservationLayout:
         low[self.obstacle_slice.start + 2: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
         low[self.obstacle_slice.start + 3: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
         low[ALTITUDE] = -1.0
-        return low, high
+        out = np.stack([low, high])
+        out.flags.writeable = False
+        return out
 
 
 def observe(
@@ -136,10 +139,9 @@ def observe(
     from formation_env import kernels
 
     b, n, _ = state.shape
-    low, high = layout._bounds
-    obs, err, *_ = kernels.assess(
+    obs, err = kernels.sense(
         np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(sensed).reshape(-1),
         np.ascontiguousarray(leader, dtype=np.float64), np.ascontiguousarray(offsets[:, :2], dtype=np.float64),
-        altitude, np.ascontiguousarray(obstacles), np.ascontiguousarray(obstacle_mask), n, layout.sensing_radius,
-        layout.num_neighbors, layout.num_obstacles, low, high, quad_radius)
+        np.ascontiguousarray(obstacles), np.ascontiguousarray(obstacle_mask), n, layout.num_neighbors,
+        layout.num_obstacles, np.array([altitude, layout.sensing_radius, quad_radius, 0.0, 0.0]), layout._bounds)
     return obs.reshape(b, n, -1), err.reshape(b, n)

@@ -149,10 +149,10 @@ class FormationVecEnv(VecEnv):
             truncated = slot_env_done & r.active.reshape(-1) & ~ended & np.repeat(r.truncated, n)
             dormant = ~self.core.alive.reshape(-1) & ~slot_env_done  # incl. the slots that end now
         # Slots that did not end share read-only info dicts: no per-slot allocation in the hot loop.
-        info_arr = np.full(self.num_envs, _EMPTY_INFO, dtype=object)
-        if dormant is not None and dormant.any():
-            info_arr[dormant] = _DORMANT_INFO
-        infos: list[dict[str, Any]] = info_arr.tolist()
+        infos: list[dict[str, Any]] = [_EMPTY_INFO] * self.num_envs
+        if dormant is not None:
+            for k in np.flatnonzero(dormant).tolist():
+                infos[k] = _DORMANT_INFO
         # The core's observation of an agent already out of the episode is zeros: the absorbing one.
         done_idx = np.flatnonzero(dones)
         terminal = obs[done_idx]  # a copy (fancy indexing): its rows stay as they are now
@@ -170,8 +170,8 @@ class FormationVecEnv(VecEnv):
             for e, metrics in zip(ended_envs.tolist(), self.core.episode_metrics_of(ended_envs)):
                 for k in range(e * n, (e + 1) * n):
                     infos[k]["formation_episode"] = metrics
-            # The core's reset returns the whole batch: these observations, the reset rows replaced.
-            obs = self.core.reset(mask=env_done).reshape(self.num_envs, -1)
+            # The reset rows replace theirs in these observations (the terminal ones are copied above).
+            obs = self.core.reset(mask=env_done, in_place=True).reshape(self.num_envs, -1)
         return obs, rewards, dones, infos
 
     # -------------------------------------------------------------- seeding

@@ -163,7 +163,7 @@ class FormationVectorEnv(VectorEnv):
                 for k, v in m.items():
                     infos["episode"][k][e] = v
             infos["_episode"] = done.copy()
-            obs = self.core.reset(mask=done).reshape(self.num_envs, -1)
+            obs = self.core.reset(mask=done, in_place=True).reshape(self.num_envs, -1)
         return obs, reward.astype(np.float64), terminated, truncated, infos
 
     def render(self):

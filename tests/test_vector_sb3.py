@@ -59,6 +59,56 @@ def test_env_i_of_a_batch_equals_a_single_env_over_a_whole_episode(action_type):
         assert steps == cfg.max_steps and core.alive.sum() > 0.5 * core.alive.size
 
 
+def test_step_bookkeeping_matches_a_numpy_recount():
+    """The compiled step's bookkeeping (who flies, done, end flags, last errors, time to goal) equals
+    the same quantities recounted here from the step's per-agent results."""
+    cfg = formation_env.make_config("forest", episode_seconds=30.0)
+    b = 24
+    core = FormationCore(cfg, b)
+    core.reset(seeds=list(range(b)))
+    rng = np.random.default_rng(1)
+    alive = core.alive.copy()
+    flags = np.zeros(alive.shape, dtype=np.int64)
+    goal = np.full(b, np.inf)
+    goal_step = int(np.ceil((cfg.path.duration - 1e-9) / cfg.agent_dt))
+    for t in range(1, cfg.max_steps + 1):
+        r = core.step(np.clip(rng.normal(scale=0.5, size=(b, cfg.num_agents, 3)), -1, 1))
+        assert np.array_equal(r.active, alive)
+        step_flags = (r.obstacle_collision * 1 | r.agent_collision * 2 | r.crashed * 4 | r.out_of_bounds * 8)
+        assert np.array_equal(r.terminated, step_flags != 0) and not np.any(r.terminated & ~alive)
+        flags |= step_flags
+        alive &= ~r.terminated
+        assert np.array_equal(core.alive, alive)
+        assert np.array_equal(r.truncated, np.full(b, t >= cfg.max_steps))
+        assert np.array_equal(r.done, r.truncated | ~alive.any(axis=1))
+        err = np.where(alive, r.slot_error, np.nan)
+        assert np.array_equal(core._last_err, err, equal_nan=True)
+        rms = np.sqrt(np.nansum(err ** 2, axis=1) / np.maximum((~np.isnan(err)).sum(axis=1), 1))
+        newly = (t >= goal_step) & np.isinf(goal) & alive.all(axis=1) & (rms < cfg.success_tolerance)
+        goal[newly] = t * cfg.agent_dt
+        assert np.array_equal(r.reward, r.real[2]) and np.array_equal(sum(r.terms.values()), r.reward)
+        if r.done.all():
+            break
+    assert np.array_equal(core._flags, flags) and np.array_equal(core._goal_time, goal)
+    assert np.isfinite(goal).sum() >= 1 and (~alive).sum() >= 1  # both paths were exercised
+
+
+def test_masked_reset_in_place_keeps_the_other_rows():
+    core = FormationCore(formation_env.make_config("paper_obstacle"), 4)
+    core.reset(seeds=[0, 1, 2, 3])
+    r = core.step(np.zeros((4, 3, 3)))
+    before = r.obs.copy()
+    mask = np.array([False, True, False, True])
+    copied = core.reset(mask=mask, seeds=[7, 8])
+    assert copied is not r.obs and np.array_equal(r.obs, before)  # the step's array untouched
+    r = core.step(np.zeros((4, 3, 3)))
+    before = r.obs.copy()
+    same = core.reset(mask=mask, seeds=[7, 8], in_place=True)
+    assert same is r.obs and np.array_equal(same[~mask], before[~mask])
+    fresh = FormationCore(formation_env.make_config("paper_obstacle"), 4)
+    assert np.array_equal(same[mask], fresh.reset(seeds=[0, 7, 0, 8])[mask])
+
+
 @pytest.mark.parametrize("scenario,action_type", CONFIGS)
 def test_gymnasium_and_sb3_check_env(scenario, action_type):
     gym_check_env(FormationGymEnv(scenario, action_type=action_type), skip_render_check=True)
