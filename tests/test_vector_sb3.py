@@ -62,7 +62,7 @@ def test_env_i_of_a_batch_equals_a_single_env_over_a_whole_episode(action_type):
 def test_step_bookkeeping_matches_a_numpy_recount():
     """The compiled step's bookkeeping (who flies, done, end flags, last errors, time to goal) equals
     the same quantities recounted here from the step's per-agent results."""
-    cfg = formation_env.make_config("forest", episode_seconds=30.0)
+    cfg = formation_env.make_config("paper_open", episode_seconds=30.0)
     b = 24
     core = FormationCore(cfg, b)
     core.reset(seeds=list(range(b)))
@@ -71,8 +71,13 @@ def test_step_bookkeeping_matches_a_numpy_recount():
     flags = np.zeros(alive.shape, dtype=np.int64)
     goal = np.full(b, np.inf)
     goal_step = int(np.ceil((cfg.path.duration - 1e-9) / cfg.agent_dt))
+    obs = core.observe()
     for t in range(1, cfg.max_steps + 1):
-        r = core.step(np.clip(rng.normal(scale=0.5, size=(b, cfg.num_agents, 3)), -1, 1))
+        # Half the envs fly to their slots (a setpoint at the slot error), half act at random.
+        act = np.clip(rng.normal(scale=0.7, size=(b, cfg.num_agents, 3)), -1, 1)
+        act[: b // 2] = np.clip(obs[: b // 2, :, 0:3] / np.array([2.0, 2.0, 1.0]), -1, 1)
+        r = core.step(act)
+        obs = r.obs
         assert np.array_equal(r.active, alive)
         step_flags = (r.obstacle_collision * 1 | r.agent_collision * 2 | r.crashed * 4 | r.out_of_bounds * 8)
         assert np.array_equal(r.terminated, step_flags != 0) and not np.any(r.terminated & ~alive)
@@ -90,7 +95,7 @@ def test_step_bookkeeping_matches_a_numpy_recount():
         if r.done.all():
             break
     assert np.array_equal(core._flags, flags) and np.array_equal(core._goal_time, goal)
-    assert np.isfinite(goal).sum() >= 1 and (~alive).sum() >= 1  # both paths were exercised
+    assert np.isfinite(goal[: b // 2]).sum() >= 3 and (~alive[b // 2 :]).sum() >= 3  # both paths exercised
 
 
 def test_masked_reset_in_place_keeps_the_other_rows():
