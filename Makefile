@@ -11,7 +11,7 @@ help:
 	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
 	@echo "make test   - set up $(VENV), run the whole test suite"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
-	@echo "make reference - the reference scores of docs/reference_scores.md (under two minutes)"
+	@echo "make reference - the reference scores of docs/reference_scores.md (about four minutes)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -35,7 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
 
 reference: $(STAMP)
-	$(BIN)/python -m baselines.reference_scores --episodes 200 --out docs/reference_scores
+	$(BIN)/python -m baselines.reference_scores --episodes 500 --out docs/reference_scores
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

@@ -1,6 +1,6 @@
 """Reference scores: every policy on every scenario of the suite, on the evaluation seeds.
 
-    python -m baselines.reference_scores --episodes 200 --out docs/reference_scores
+    python -m baselines.reference_scores --episodes 500 --out docs/reference_scores
 
 Writes ``OUT.json`` (every metric: mean, 95% interval, n; per scenario and policy) and ``OUT.md``
 (the tables), with the commit and the command. Episodes use the evaluation seeds
@@ -76,7 +76,7 @@ def markdown(data: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.reference_scores", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--out", default="docs/reference_scores", help="writes OUT.json and OUT.md")
     ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), help="comma-separated: apf, pd, random, model paths")
     ap.add_argument("--scenarios", default=",".join(SUITE), help="comma-separated scenario names")
