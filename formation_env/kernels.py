@@ -303,6 +303,8 @@ def _assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per
     for env in prange(n_env):
         first = env * agents_per_env
         ret = 0.0
+        flying = 0  # agents still in the episode after this step, and their squared slot errors
+        sq = 0.0
         for i in range(first, first + agents_per_env):
             o = out[i]
             if not sensed[i]:  # out of the episode: observes nothing, earns nothing
@@ -426,18 +428,14 @@ def _assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per
                 acc[0, env] += err * err
                 acc[1, env] += 1.0
                 last_err[i] = err
+                flying += 1
+                sq += err * err
             else:
                 alive[i] = False
                 last_err[i] = np.nan
         if sense_only:
             continue
         acc[3, env] += ret / agents_per_env
-        flying = 0
-        sq = 0.0
-        for i in range(first, first + agents_per_env):
-            if alive[i]:
-                flying += 1
-                sq += last_err[i] * last_err[i]
         truncated = steps[env] >= max_steps
         env_out[0, env] = truncated
         env_out[1, env] = truncated or flying == 0
@@ -468,15 +466,11 @@ def sense(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_e
     no tests, rewards or bookkeeping). ``prm`` as in :func:`_assess` (the first three are used)."""
     n = state.shape[0]
     b = n // agents_per_env
-    out = np.empty((n, obs_bounds.shape[1]), dtype=np.float32)
-    real = np.empty((8, n))
-    fn = _assess_threaded if n >= PARALLEL_THRESHOLD else _assess_serial
     none_f, none_b = np.zeros(n), np.zeros(n, dtype=np.bool_)
-    fn(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, int(num_neighbors),
-       int(num_obstacles), True, prm, obs_bounds, none_f, none_f, np.zeros((n, 1)), np.zeros((3, 2)), np.ones(7),
-       none_b, np.zeros(n, dtype=np.int64), none_f, np.zeros((5, b)), np.zeros(b, dtype=np.int64), np.zeros(b), 0, 0,
-       out, real, np.empty((5, n), dtype=np.bool_), np.empty((2, b), dtype=np.bool_),
-       *Scratch(n, num_neighbors, num_obstacles).nearest)
+    step = (none_f, none_f, np.zeros((n, 1)), np.zeros((3, 2)), np.ones(7), none_b, np.zeros(n, dtype=np.int64),
+            none_f, np.zeros((5, b)), np.zeros(b, dtype=np.int64), np.zeros(b), 0, 0)
+    out, real, _, _ = _run(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors,
+                           num_obstacles, True, prm, obs_bounds, step, Scratch(n, num_neighbors, num_obstacles))
     return out, real[0]
 
 
@@ -485,6 +479,16 @@ def assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_
            max_steps, goal_step, scratch):
     """Run :func:`_assess` for a step (arguments as there; ``scratch`` a :class:`Scratch`); returns
     the new arrays ``(obs (n, D) float32, real (8, n), events (5, n), env_out (2, B))``."""
+    step = (min_clear, min_z, actions, bounds, W, alive, flag_acc, last_err, acc, steps, goal_time, max_steps,
+            goal_step)
+    return _run(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors,
+                num_obstacles, False, prm, obs_bounds, step, scratch)
+
+
+def _run(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles,
+         sense_only, prm, obs_bounds, step, scratch):
+    """Allocate the outputs of :func:`_assess` and run its serial or threaded loop; ``step``: its
+    arguments from ``min_clear`` to ``goal_step``."""
     n = state.shape[0]
     b = n // agents_per_env
     out = np.empty((n, obs_bounds.shape[1]), dtype=np.float32)
@@ -492,7 +496,6 @@ def assess(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_
     events = np.empty((5, n), dtype=np.bool_)
     env_out = np.empty((2, b), dtype=np.bool_)
     fn = _assess_threaded if n >= PARALLEL_THRESHOLD else _assess_serial
-    fn(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, num_neighbors, num_obstacles, False,
-       prm, obs_bounds, min_clear, min_z, actions, bounds, W, alive, flag_acc, last_err, acc, steps, goal_time,
-       max_steps, goal_step, out, real, events, env_out, *scratch.nearest)
+    fn(state, sensed, leader, offsets, obstacles, obstacle_mask, agents_per_env, int(num_neighbors),
+       int(num_obstacles), sense_only, prm, obs_bounds, *step, out, real, events, env_out, *scratch.nearest)
     return out, real, events, env_out
