@@ -70,7 +70,8 @@ class SetpointPolicy(Policy):
             pxy, pz = cfg.position_range
             return np.clip(sp / np.array([pxy, pxy, pz]), -1.0, 1.0).astype(np.float32)
         if cfg.action_type == "apf_residual":  # the correction that turns the env's APF setpoint into ours
-            base = apf_setpoint(obs, self.layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains))
+            base = apf_setpoint(obs, self.layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains),
+                                los=cfg.residual_base == "apf_los")
             rxy, rz = cfg.residual_range
             return np.clip((sp - base) / np.array([rxy, rxy, rz]), -1.0, 1.0).astype(np.float32)
         # thrust_torque: the PD cascade on the observed state, the quadrotor at the horizontal origin.
@@ -89,13 +90,16 @@ class SetpointPolicy(Policy):
 
 
 def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Policy:
-    """A baseline by name: ``apf``, ``pd`` or ``random``; or a saved SB3 model by its path."""
+    """A baseline by name: ``apf``, ``apf_los``, ``pd`` or ``random``; or a saved SB3 model by its path."""
+    from baselines.apf_los import APFLOSPolicy
     from baselines.apf_pd import APFPDPolicy
     from baselines.pd import PDPolicy
     from baselines.random_policy import RandomPolicy
 
     if name == "apf":
         return APFPDPolicy(env_or_config)
+    if name == "apf_los":
+        return APFLOSPolicy(env_or_config)
     if name == "pd":
         return PDPolicy(env_or_config)
     if name == "random":
@@ -104,4 +108,4 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
         from baselines.sb3_policy import SB3Policy
 
         return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
-    raise ValueError(f"unknown policy {name!r}; valid: 'apf', 'pd', 'random' or the path of a saved SB3 model (.zip)")
+    raise ValueError(f"unknown policy {name!r}; valid: 'apf', 'apf_los', 'pd', 'random' or the path of a saved SB3 model (.zip)")

@@ -23,13 +23,13 @@ from formation_env.core import METRICS
 from formation_env.scenarios import EVAL_SEED_BASE, SUITE
 
 SHIPPED_MODEL = "baselines/models/ppo_apf_residual.zip"
-DEFAULT_POLICIES = ("apf", "pd", "random", SHIPPED_MODEL)
+DEFAULT_POLICIES = ("apf", "apf_los", "pd", "random", SHIPPED_MODEL)
 TABLE_METRICS = ("success", "agents_collided", "obstacle_collisions", "inter_agent_collisions", "crashes",
                  "formation_rmse", "final_formation_error", "min_obstacle_clearance", "time_to_goal", "return")
 
 
 def policy_label(p: str) -> str:
-    return {"apf": "APF + PD", "pd": "PD only", "random": "random"}.get(p, p.rsplit("/", 1)[-1].removesuffix(".zip"))
+    return {"apf": "APF + PD", "apf_los": "APF + PD, line of sight", "pd": "PD only", "random": "random"}.get(p, p.rsplit("/", 1)[-1].removesuffix(".zip"))
 
 
 def compute(policies: Sequence[str], scenarios: Sequence[str], episodes: int, progress: bool = False) -> dict[str, Any]:
@@ -78,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--out", default="docs/reference_scores", help="writes OUT.json and OUT.md")
-    ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), help="comma-separated: apf, pd, random, model paths")
+    ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), help="comma-separated: apf, apf_los, pd, random, model paths")
     ap.add_argument("--scenarios", default=",".join(SUITE), help="comma-separated scenario names")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)

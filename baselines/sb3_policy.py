@@ -20,7 +20,7 @@ from baselines.common import Policy
 
 # Settings that shape the observation or the action: a model must be evaluated with its own.
 SPACE_KEYS = ("action_type", "num_neighbors", "num_obstacles_observed", "sensing_radius", "position_range",
-              "residual_range", "residual_safety", "ctrl_dt", "sim_dt")
+              "residual_range", "residual_safety", "residual_base", "residual_gate", "ctrl_dt", "sim_dt")
 
 
 def meta_path(model_path: str) -> str:

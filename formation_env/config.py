@@ -21,6 +21,14 @@ from formation_env.observations import ObservationLayout
 from formation_env.world import Bounds
 
 ACTION_TYPES = ("position", "thrust_torque", "apf_residual")
+# What an apf_residual action corrects: the paper's APF + PD setpoint, or the same kept to a
+# clear line of sight (formation_env.guidance.line_of_sight, not the paper's).
+RESIDUAL_BASES = ("apf", "apf_los")
+# Where an apf_residual correction acts: wherever the AP search runs ("search": a repulsor is near),
+# or only where its setpoint is not the slot target ("diverted": the search turned the quadrotor
+# away from the straight line to its slot, so a formation at rest between near neighbours keeps
+# the base's precision).
+RESIDUAL_GATES = ("search", "diverted")
 # Agent step (s) when ctrl_dt is not given: a setpoint is held for 0.1 s; raw thrust and torques
 # need a faster loop to stabilise the attitude.
 DEFAULT_CTRL_DT = {"position": 0.1, "thrust_torque": 0.02, "apf_residual": 0.1}
@@ -71,6 +79,8 @@ class FormationConfig:
     position_range: tuple[float, float] = (2.0, 1.0)  # m, largest setpoint offset in x/y and in z
     residual_range: tuple[float, float] = (1.0, 0.5)  # m, largest apf_residual correction in x/y and in z
     residual_safety: bool = True  # apf_residual: keep the APF setpoint where the corrected one is not clear
+    residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
+    residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
     sim_dt: float = 0.02  # s, RK4 step of the physics
     ctrl_dt: float | None = None  # s, agent step; default DEFAULT_CTRL_DT[action_type]
     episode_seconds: float = 35.0
@@ -174,6 +184,10 @@ class FormationConfig:
             raise ValueError(f"num_neighbors must be in [0, {self.num_agents - 1}], got {self.num_neighbors!r}")
         if int(self.num_obstacles_observed) != self.num_obstacles_observed or self.num_obstacles_observed < 0:
             raise ValueError(f"num_obstacles_observed must be a non-negative integer, got {self.num_obstacles_observed!r}")
+        if self.residual_base not in RESIDUAL_BASES:
+            raise ValueError(f"unknown residual_base {self.residual_base!r}; valid: {RESIDUAL_BASES}")
+        if self.residual_gate not in RESIDUAL_GATES:
+            raise ValueError(f"unknown residual_gate {self.residual_gate!r}; valid: {RESIDUAL_GATES}")
         for name in ("position_range", "residual_range"):
             pr = tuple(getattr(self, name))
             if len(pr) != 2 or not all(np.isfinite(v) and v > 0 for v in pr):

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.guidance import apf_setpoint, lead_time, repulsors, safe_setpoint
+from formation_env.guidance import apf_setpoint, lead_time, led_target, repulsors, safe_setpoint
 from formation_env.observations import observe
 from formation_env.rewards import TERMS, weights_array
 
@@ -215,12 +215,16 @@ class FormationCore:
 
     def _guide(self, obs: NDArray[np.float32]) -> tuple[NDArray, ...]:
         """apf_residual: the APF + PD setpoint of each observation and whether the correction acts
-        (the AP search runs: a repulsor is near), written into the observation's guidance entries;
-        returns them and the repulsors they came from (see ``self._guidance``). Agents not sensed
-        (all-zero observations) get a zero setpoint and no correction."""
+        (the AP search runs: a repulsor is near; with ``residual_gate="diverted"``, and its setpoint
+        is not the slot target), written into the observation's guidance entries; returns them and
+        the repulsors they came from (see ``self._guidance``). Agents not sensed (all-zero
+        observations) get a zero setpoint and no correction."""
         c = self.config
         reps = repulsors(obs, self.layout, c.quad_radius)
-        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps)
+        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps,
+                                  los=c.residual_base == "apf_los")
+        if c.residual_gate == "diverted":  # the search picks the target itself exactly when it keeps the course
+            near &= np.any(base[..., :2] != led_target(obs, self._lead)[..., :2], axis=-1)
         g = self.layout.guidance_slice
         low, high = self.layout._bounds
         obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])

@@ -60,6 +60,11 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
       elsewhere the setpoint is the paper's. With ``residual_safety`` (default), a corrected
       setpoint whose straight line from the quadrotor touches a sensed repulsor, or that ends
       closer than the APF margin to one, is replaced by the APF's. ``a = 0`` is the paper's policy.
+      With ``residual_base="apf_los"`` the setpoint corrected (and the fallback) is the APF's kept
+      to a clear line of sight (:func:`formation_env.guidance.line_of_sight`, not the paper's):
+      ``a = 0`` is then ``baselines.APFLOSPolicy``. With ``residual_gate="diverted"`` the
+      correction acts only where the search's setpoint is not the slot target itself (so a
+      formation at rest between near neighbours keeps the base's precision).
     * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
       thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
       the agent step.

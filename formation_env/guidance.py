@@ -1,5 +1,6 @@
 """Setpoints from observations: the APF + PD guidance that the ``apf_residual`` action type and
-the baselines share (so the baseline and the env's residual base are one function).
+the baselines share (so the baseline and the env's residual base are one function), and its
+line-of-sight variant (:func:`line_of_sight`, not the paper's).
 
 Everything is relative to the observing quadrotor and batch-first: ``obs`` (..., D) -> (..., 3).
 """
@@ -53,15 +54,63 @@ def safe_setpoint(reps: tuple, params: APFParams, proposed: NDArray, fallback: N
 
 
 def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                 lead: float, with_active: bool = False, reps: tuple | None = None):
-    """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation.
+                 lead: float, with_active: bool = False, reps: tuple | None = None, los: bool = False):
+    """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation;
+    with ``los``, kept to a clear line of sight (:func:`line_of_sight`, not the paper's).
 
     Repulsors are what the observation holds (:func:`repulsors`; pass ``reps`` if already made);
     the altitude is the slot's. With ``with_active``, also whether the AP search ran (a repulsor
     was near), (...).
     """
-    rep, radii, mask = repulsors(obs, layout, quad_radius) if reps is None else reps
+    reps = repulsors(obs, layout, quad_radius) if reps is None else reps
     target = led_target(obs, lead)
-    sp_xy, active = select_setpoint(target[..., :2], rep, radii, mask, params)
+    sp_xy, active = select_setpoint(target[..., :2], *reps, params)
     sp = np.concatenate([sp_xy, target[..., 2:3]], axis=-1)
+    if los:
+        sp = line_of_sight(sp, active, reps, params)
     return (sp, active) if with_active else sp
+
+
+def line_clearance(points: NDArray, reps: tuple, samples: int = 8) -> NDArray[np.float64]:
+    """Least clearance (..., P) of the straight lines from the quadrotor (the origin) to ``points``
+    (..., P, 2) from the sensed repulsors ``reps`` (:func:`repulsors`), checked at ``samples``
+    evenly spaced points of each line, its end included."""
+    rep, radii, mask = reps
+    frac = np.arange(1, samples + 1) / samples
+    line = points[..., :, None, :] * frac[:, None]  # (..., P, S, 2)
+    flat = line.reshape(*line.shape[:-3], -1, 2)
+    return clearance(flat, rep, radii, mask).reshape(line.shape[:-1]).min(axis=-1)
+
+
+def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFParams, samples: int = 8,
+                  ring_points: int = 24) -> NDArray[np.float64]:
+    """The APF setpoints (..., 3) kept to a clear line of sight: not the paper's method.
+
+    The AP search admits a point by its own clearance (``params.margin``), so the straight line
+    to it can cut an obstacle's edge, and the quadrotor, which flies that line, grazes it. Where
+    the search ran (``active``) and the line to the setpoint comes within ``params.margin`` of a
+    sensed repulsor, the setpoint becomes, of the candidates (it shortened to 2/3 and 1/3, rings
+    of ``ring_points`` points at the AP step and half of it), the one nearest to it whose line
+    keeps that margin; if none does, the one whose line keeps the most clearance. Elsewhere the
+    setpoint is unchanged (so a clear line gives exactly the APF's setpoint).
+    """
+    rep, radii, mask = reps
+    lead = setpoint.shape[:-1]
+    out = np.array(setpoint, dtype=np.float64).reshape(-1, 3)
+    rep, radii, mask = rep.reshape(len(out), -1, 2), radii.reshape(len(out), -1), mask.reshape(len(out), -1)
+    fix = np.asarray(active).reshape(-1) & (line_clearance(out[:, None, :2], (rep, radii, mask), samples)[:, 0]
+                                            < params.margin)
+    if fix.any():
+        rows = (rep[fix], radii[fix], mask[fix])
+        base = out[fix, :2]
+        ang = np.arange(ring_points) * (2 * np.pi / ring_points)
+        unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        rings = np.concatenate([params.step * unit, 0.5 * params.step * unit])
+        cand = np.concatenate([base[:, None, :] * np.array([2 / 3, 1 / 3])[:, None],
+                               np.broadcast_to(rings, (len(base),) + rings.shape)], axis=1)  # (F, C, 2)
+        clear = line_clearance(cand, rows, samples)
+        ok = clear >= params.margin
+        dist = np.where(ok, np.linalg.norm(cand - base[:, None, :], axis=-1), np.inf)
+        pick = np.where(ok.any(axis=-1), np.argmin(dist, axis=-1), np.argmax(clear, axis=-1))
+        out[fix, :2] = np.take_along_axis(cand, pick[:, None, None], axis=1)[:, 0, :]
+    return out.reshape(lead + (3,))

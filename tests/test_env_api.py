@@ -208,6 +208,8 @@ def test_bad_actions_raise_clear_errors(actions, error, match):
     (dict(ctrl_dt=0.05, sim_dt=0.02), ValueError, "whole multiple of sim_dt"),
     (dict(action_type="velocity"), ValueError, r"unknown action_type 'velocity'; valid: \[.position., .thrust_torque., .apf_residual.\]"),
     (dict(num_agents=0), ValueError, "num_agents must be a positive integer"),
+    (dict(residual_base="los"), ValueError, r"unknown residual_base 'los'; valid: \('apf', 'apf_los'\)"),
+    (dict(residual_gate="always"), ValueError, r"unknown residual_gate 'always'; valid: \('search', 'diverted'\)"),
     (dict(formation="star"), ValueError, "unknown formation 'star'"),
     (dict(formation_spacing=0.2), ValueError, "closer than two quadrotor radii"),
     (dict(sensing_radius=-1.0), ValueError, "sensing_radius must be"),

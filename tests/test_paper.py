@@ -74,11 +74,16 @@ def test_halving_the_physics_step_changes_apf_trajectories_by_under_1_cm():
         assert np.abs(pa - pb).max() < 0.01
 
 
-def test_apf_residual_with_zero_correction_is_the_paper_policy():
-    """The env's APF base of ``apf_residual`` and the APFPDPolicy baseline are one function."""
-    pos = make_config("paper_obstacle")
-    res = make_config("paper_obstacle", action_type="apf_residual")
-    a = run_episodes(APFPDPolicy(pos), pos, range(3), record=True)
+@pytest.mark.parametrize("base,scenario", [("apf", "paper_obstacle"), ("apf_los", "forest_dense")])
+def test_apf_residual_with_zero_correction_is_the_paper_policy(base, scenario):
+    """The env's base of ``apf_residual`` and the baseline of the same name are one function:
+    the paper's APFPDPolicy, or with ``residual_base="apf_los"`` the APFLOSPolicy."""
+    from baselines import APFLOSPolicy
+
+    pos = make_config(scenario)
+    res = make_config(scenario, action_type="apf_residual", residual_base=base)
+    cls = APFPDPolicy if base == "apf" else APFLOSPolicy
+    a = run_episodes(cls(pos), pos, range(3), record=True)
 
     class Zero:
         def act(self, obs):
@@ -92,7 +97,7 @@ def test_apf_residual_with_zero_correction_is_the_paper_policy():
 
     core = FormationCore(res, 2)
     o = core.reset(seeds=[0, 1])
-    assert np.all(APFPDPolicy(res).act(o) == 0)
+    assert np.all(cls(res).act(o) == 0)
 
 
 def test_apf_residual_observes_the_setpoint_it_corrects():
@@ -118,3 +123,43 @@ def test_apf_residual_observes_the_setpoint_it_corrects():
         if r.done.any():
             obs = core.reset(mask=r.done)
     assert saw_near
+
+
+def test_diverted_gate_acts_where_the_search_leaves_the_course_to_the_slot():
+    """``residual_gate="diverted"``: the correction acts where the search runs and its setpoint is
+    not the slot target; a formation at rest between near neighbours (the search runs, the
+    target is kept) is not corrected, so an action there changes nothing."""
+    from formation_env.core import FormationCore
+    from formation_env.guidance import lead_time, led_target
+
+    cfgs = {gate: make_config("waypoints", action_type="apf_residual", residual_gate=gate, num_neighbors=2)
+            for gate in ("search", "diverted")}
+    cores = {gate: FormationCore(cfg, 4) for gate, cfg in cfgs.items()}
+    obs = {gate: core.reset(seeds=range(4)) for gate, core in cores.items()}
+    g = cfgs["search"].observation_layout.guidance_slice
+    lead = lead_time(cfgs["search"].gains)
+    rest_on = []
+    for t in range(cores["search"].max_steps):
+        o_s, o_d = obs["search"], obs["diverted"]
+        assert np.array_equal(o_s[..., : g.start + 3], o_d[..., : g.start + 3])  # the same flight so far
+        kept = np.all(o_s[..., g.start : g.start + 2] == led_target(o_s, lead)[..., :2].astype(np.float32), axis=-1)
+        assert np.array_equal(o_d[..., g.start + 3], o_s[..., g.start + 3] * ~kept)
+        if t > cores["search"].max_steps - 50:
+            rest_on.append(o_s[..., g.start + 3].mean())
+        for gate in cores:  # zero corrections: both fly the base, whatever the gate
+            obs[gate] = cores[gate].step(np.zeros((4, 4, 3))).obs
+    assert np.mean(rest_on) > 0.2  # the search runs at rest (near neighbours); the diverted gate is off there
+    core = FormationCore(cfgs["diverted"], 4)
+    o = core.reset(seeds=range(4))
+    for _ in range(core.max_steps - 1):
+        o = core.step(np.zeros((4, 4, 3))).obs
+    off = o[..., g.start + 3] == 0
+    state = core.state.copy()
+    core.step(np.repeat(off[..., None], 3, axis=-1).astype(float))  # full corrections where the gate is off
+    ref = FormationCore(cfgs["diverted"], 4)
+    ro = ref.reset(seeds=range(4))
+    for _ in range(ref.max_steps - 1):
+        ro = ref.step(np.zeros((4, 4, 3))).obs
+    assert np.array_equal(ref.state, state)
+    ref.step(np.zeros((4, 4, 3)))
+    assert off.any() and np.array_equal(ref.state, core.state)

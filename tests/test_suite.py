@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import formation_env
-from baselines.evaluate import run_episodes
+from baselines.evaluate import run_episodes, summarize
 from baselines import APFPDPolicy
 from formation_env.core import FormationCore
-from formation_env.scenarios import EVAL_SEED_BASE, SUITE, scenario_names
+from formation_env.scenarios import EVAL_SEED_BASE, SUITE, VALIDATION_SEED_BASE, scenario_names
 from formation_env.scenarios.suite import ObstacleField
 
 
@@ -86,3 +86,15 @@ def test_apf_is_stuck_in_its_local_minima():
         cfg = formation_env.make_config(name)
         eps = run_episodes(APFPDPolicy(cfg), cfg, range(EVAL_SEED_BASE, EVAL_SEED_BASE + 10))
         assert all(e["success"] == 0.0 and e["final_formation_error"] > 1.0 for e in eps), name
+
+
+def test_line_of_sight_removes_most_of_apfs_collisions_in_the_dense_forest():
+    """APF + PD grazes obstacle edges on its way to points beyond them; with the line of sight
+    (not the paper's method) far fewer quadrotors collide, on the same 60 validation layouts."""
+    from baselines import APFLOSPolicy
+
+    cfg = formation_env.make_config("forest_dense")
+    seeds = range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + 60)
+    apf, los = (summarize(run_episodes(cls(cfg), cfg, seeds)) for cls in (APFPDPolicy, APFLOSPolicy))
+    assert apf["agents_collided"]["mean"] > 0.2 and los["agents_collided"]["mean"] < 0.5 * apf["agents_collided"]["mean"]
+    assert los["success"]["mean"] > apf["success"]["mean"] + 0.1

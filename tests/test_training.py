@@ -89,11 +89,11 @@ def test_reference_score_command_reproduces_the_published_numbers():
     with open(os.path.join(ROOT, "docs", "reference_scores.json")) as f:
         ref = json.load(f)
     episodes = ref["episodes"]
-    cells = [("wall", "apf"), ("forest", "pd"), ("paper_obstacle", refs.SHIPPED_MODEL)]
+    cells = [("wall", "apf"), ("forest", "pd"), ("forest", "apf_los"), ("paper_obstacle", refs.SHIPPED_MODEL)]
     for scen, pol in cells:
         if pol not in ref["policies"]:
             continue
-        got = refs.compute([pol if pol in ("apf", "pd", "random") else os.path.join(ROOT, pol)], [scen], episodes)
+        got = refs.compute([pol if not pol.endswith(".zip") else os.path.join(ROOT, pol)], [scen], episodes)
         mine = next(iter(got[scen].values()))
         for m, s in ref["results"][scen][pol].items():
             for k in ("mean", "low", "high"):
