@@ -11,7 +11,7 @@ help:
 	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
 	@echo "make test   - set up $(VENV), run the whole test suite"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
-	@echo "make reference - the reference scores of docs/reference_scores.md (about four minutes)"
+	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
