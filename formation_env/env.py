@@ -89,8 +89,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     | 16+7K+4j .. +1 | obstacle j: centre minus own position (x, y) | earth | m |
     | 16+7K+4j+2 | obstacle j: radius | - | m |
     | 16+7K+4j+3 | obstacle j present (1) or empty (0) | - | - |
-    | G .. G+2 | ``apf_residual`` only: the APF + PD setpoint the action corrects, minus own position | earth | m |
-    | G+3 | ``apf_residual`` only: the correction acts (1, the APF search runs) or not (0) | - | - |
+    | G .. G+2 | ``apf_residual`` only: the setpoint the action corrects (``residual_base``), minus own position | earth | m |
+    | G+3 | ``apf_residual`` only: the correction acts (1: the APF search runs; with ``residual_gate="diverted"``, and its setpoint is not the slot target) or not (0) | - | - |
 
     (``G = 16 + 7K + 4M``.)
     Neighbours: other live quadrotors with centres within ``sensing_radius`` (2 m), nearest first.

@@ -18,10 +18,12 @@ index                      quantity                                             
 16 + 7K + 4j .. + 1        obstacle ``j``: centre relative to own (x, y)         m
 16 + 7K + 4j + 2           obstacle ``j``: radius                                m
 16 + 7K + 4j + 3           obstacle ``j`` present (1) or empty slot (0)          -
-G .. G + 2                 ``apf_residual`` only: the APF + PD setpoint that     m
-                           the action corrects, relative to own position
+G .. G + 2                 ``apf_residual`` only: the setpoint that the action   m
+                           corrects (``residual_base``), relative to own position
 G + 3                      ``apf_residual`` only: the correction acts (1: the    -
-                           APF search runs, a repulsor is near) or not (0)
+                           APF search runs, a repulsor is near; with
+                           ``residual_gate="diverted"``, and the search's
+                           setpoint is not the slot target) or not (0)
 =========================  ====================================================  =====
 
 with ``G = 16 + 7K + 4M``. The two guidance entries let a residual policy see what it corrects;

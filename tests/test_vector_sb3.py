@@ -1,5 +1,7 @@
 """The batched core behind the Gymnasium and SB3 entry points: same physics, SB3 semantics, checkers."""
 
+import os
+
 import gymnasium
 import numpy as np
 import pytest
@@ -9,6 +11,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
 import formation_env
+from baselines.reference_scores import SHIPPED_MODEL
+from baselines.sb3_policy import load_meta
 from formation_env.config import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.kernels import PARALLEL_THRESHOLD
@@ -16,6 +20,9 @@ from formation_env.sb3 import make_vec_env
 from formation_env.vector import FormationGymEnv, FormationVectorEnv
 
 CONFIGS = [(s, a) for s in formation_env.scenario_names() for a in ACTION_TYPES]
+# The settings the shipped model flies with (its JSON), as in test_env_api.
+MODEL_SETTINGS = load_meta(os.path.join(os.path.dirname(os.path.dirname(__file__)), SHIPPED_MODEL))["env"]
+MODEL_SCENARIOS = ("forest_dense", "u_trap", "v_forest", "forest_6", "train_traps")
 
 
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
@@ -118,6 +125,12 @@ def test_masked_reset_in_place_keeps_the_other_rows():
 def test_gymnasium_and_sb3_check_env(scenario, action_type):
     gym_check_env(FormationGymEnv(scenario, action_type=action_type), skip_render_check=True)
     sb3_check_env(FormationGymEnv(scenario, action_type=action_type), warn=True)
+
+
+@pytest.mark.parametrize("scenario", MODEL_SCENARIOS)
+def test_gymnasium_and_sb3_check_env_with_the_shipped_model_settings(scenario):
+    gym_check_env(FormationGymEnv(scenario, **MODEL_SETTINGS), skip_render_check=True)
+    sb3_check_env(FormationGymEnv(scenario, **MODEL_SETTINGS), warn=True)
 
 
 def test_gymnasium_make_and_make_vec():
