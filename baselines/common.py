@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from formation_env import observations as O
 from formation_env.config import FormationConfig
 from formation_env.control import pd_control
-from formation_env.guidance import apf_setpoint, lead_time, led_target
+from formation_env.guidance import lead_time, led_target, residual_guidance
 
 
 def _config_of(env_or_config: Any) -> FormationConfig:
@@ -69,9 +69,8 @@ class SetpointPolicy(Policy):
         if cfg.action_type == "position":
             pxy, pz = cfg.position_range
             return np.clip(sp / np.array([pxy, pxy, pz]), -1.0, 1.0).astype(np.float32)
-        if cfg.action_type == "apf_residual":  # the correction that turns the env's APF setpoint into ours
-            base = apf_setpoint(obs, self.layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains),
-                                los=cfg.residual_base == "apf_los")
+        if cfg.action_type == "apf_residual":  # the correction that turns the env's base setpoint into ours
+            base = residual_guidance(obs, self.layout, cfg)[0]
             rxy, rz = cfg.residual_range
             return np.clip((sp - base) / np.array([rxy, rxy, rz]), -1.0, 1.0).astype(np.float32)
         # thrust_torque: the PD cascade on the observed state, the quadrotor at the horizontal origin.

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.guidance import apf_setpoint, lead_time, led_target, repulsors, safe_setpoint
+from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
 from formation_env.observations import observe
 from formation_env.rewards import TERMS, weights_array
 
@@ -104,7 +104,6 @@ class FormationCore:
             self._scale, self._offset = np.array([pxy, pxy, pz, 0.0]), np.zeros(4)
             rxy, rz = c.residual_range
             self._residual = np.array([rxy, rxy, rz])
-            self._lead = lead_time(c.gains)
         else:
             self._mode = kernels.THRUST_TORQUE
             half = 0.5 * c.limits.max_thrust(c.quad)
@@ -221,10 +220,7 @@ class FormationCore:
         observations) get a zero setpoint and no correction."""
         c = self.config
         reps = repulsors(obs, self.layout, c.quad_radius)
-        base, near = apf_setpoint(obs, self.layout, c.quad_radius, c.apf, self._lead, True, reps,
-                                  los=c.residual_base == "apf_los")
-        if c.residual_gate == "diverted":  # the search picks the target itself exactly when it keeps the course
-            near &= np.any(base[..., :2] != led_target(obs, self._lead)[..., :2], axis=-1)
+        base, near = residual_guidance(obs, self.layout, c, reps)
         g = self.layout.guidance_slice
         low, high = self.layout._bounds
         obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])

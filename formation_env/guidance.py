@@ -7,6 +7,8 @@ Everything is relative to the observing quadrotor and batch-first: ``obs`` (...,
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -45,10 +47,7 @@ def safe_setpoint(reps: tuple, params: APFParams, proposed: NDArray, fallback: N
     repulsor (``reps``, from :func:`repulsors`) and they end at least ``params.margin`` from its
     surface (the APF's admissibility); ``fallback`` elsewhere. The line is checked at ``samples``
     points."""
-    rep, radii, mask = reps
-    frac = np.arange(1, samples + 1) / samples
-    line = proposed[..., None, :2] * frac[:, None]  # (..., S, 2), the quadrotor at the origin
-    clear = clearance(line, rep, radii, mask)
+    clear = _along_lines(proposed[..., None, :2], reps, samples)[..., 0, :]  # (..., S)
     ok = (clear[..., :-1].min(axis=-1, initial=np.inf) >= 0.0) & (clear[..., -1] >= params.margin)
     return np.where(ok[..., None], proposed, fallback)
 
@@ -71,15 +70,31 @@ def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, pa
     return (sp, active) if with_active else sp
 
 
+def _along_lines(points: NDArray, reps: tuple, samples: int) -> NDArray[np.float64]:
+    """Clearance (..., P, S) from the sensed repulsors ``reps`` (:func:`repulsors`) at ``samples``
+    evenly spaced points of the straight lines from the quadrotor (the origin) to ``points``
+    (..., P, 2), each line's end last."""
+    frac = np.arange(1, samples + 1) / samples
+    line = points[..., :, None, :] * frac[:, None]  # (..., P, S, 2)
+    flat = line.reshape(*line.shape[:-3], -1, 2)
+    return clearance(flat, *reps).reshape(line.shape[:-1])
+
+
 def line_clearance(points: NDArray, reps: tuple, samples: int = 8) -> NDArray[np.float64]:
     """Least clearance (..., P) of the straight lines from the quadrotor (the origin) to ``points``
     (..., P, 2) from the sensed repulsors ``reps`` (:func:`repulsors`), checked at ``samples``
     evenly spaced points of each line, its end included."""
-    rep, radii, mask = reps
-    frac = np.arange(1, samples + 1) / samples
-    line = points[..., :, None, :] * frac[:, None]  # (..., P, S, 2)
-    flat = line.reshape(*line.shape[:-3], -1, 2)
-    return clearance(flat, rep, radii, mask).reshape(line.shape[:-1]).min(axis=-1)
+    return _along_lines(points, reps, samples).min(axis=-1)
+
+
+@functools.lru_cache(maxsize=8)
+def _rings(step: float, ring_points: int) -> NDArray[np.float64]:
+    """The line-of-sight candidates' rings (2 ring_points, 2): at ``step`` and half of it."""
+    ang = np.arange(ring_points) * (2 * np.pi / ring_points)
+    unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    rings = np.concatenate([step * unit, 0.5 * step * unit])
+    rings.flags.writeable = False
+    return rings
 
 
 def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFParams, samples: int = 8,
@@ -103,9 +118,7 @@ def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFPa
     if fix.any():
         rows = (rep[fix], radii[fix], mask[fix])
         base = out[fix, :2]
-        ang = np.arange(ring_points) * (2 * np.pi / ring_points)
-        unit = np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-        rings = np.concatenate([params.step * unit, 0.5 * params.step * unit])
+        rings = _rings(params.step, ring_points)
         cand = np.concatenate([base[:, None, :] * np.array([2 / 3, 1 / 3])[:, None],
                                np.broadcast_to(rings, (len(base),) + rings.shape)], axis=1)  # (F, C, 2)
         clear = line_clearance(cand, rows, samples)
@@ -114,3 +127,16 @@ def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFPa
         pick = np.where(ok.any(axis=-1), np.argmin(dist, axis=-1), np.argmax(clear, axis=-1))
         out[fix, :2] = np.take_along_axis(cand, pick[:, None, None], axis=1)[:, 0, :]
     return out.reshape(lead + (3,))
+
+
+def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: tuple | None = None):
+    """``apf_residual``: the setpoint an action corrects (..., 3), relative to the quadrotor
+    (``config.residual_base``: the APF + PD one, or it kept to a line of sight), and whether the
+    correction acts (...) (``config.residual_gate``: where the AP search runs, or only where it
+    has also left the slot target). ``config`` is a :class:`formation_env.config.FormationConfig`."""
+    lead = lead_time(config.gains)
+    base, near = apf_setpoint(obs, layout, config.quad_radius, config.apf, lead, True, reps,
+                              los=config.residual_base == "apf_los")
+    if config.residual_gate == "diverted":  # the search picks the target itself exactly when it keeps the course
+        near = near & np.any(base[..., :2] != led_target(obs, lead)[..., :2], axis=-1)
+    return base, near

@@ -149,17 +149,19 @@ def test_diverted_gate_acts_where_the_search_leaves_the_course_to_the_slot():
         for gate in cores:  # zero corrections: both fly the base, whatever the gate
             obs[gate] = cores[gate].step(np.zeros((4, 4, 3))).obs
     assert np.mean(rest_on) > 0.2  # the search runs at rest (near neighbours); the diverted gate is off there
-    core = FormationCore(cfgs["diverted"], 4)
-    o = core.reset(seeds=range(4))
-    for _ in range(core.max_steps - 1):
-        o = core.step(np.zeros((4, 4, 3))).obs
+
+    def to_last_step():  # the diverted-gate formations at rest, one step before the end
+        core = FormationCore(cfgs["diverted"], 4)
+        o = core.reset(seeds=range(4))
+        for _ in range(core.max_steps - 1):
+            o = core.step(np.zeros((4, 4, 3))).obs
+        return core, o
+
+    core, o = to_last_step()
     off = o[..., g.start + 3] == 0
     state = core.state.copy()
     core.step(np.repeat(off[..., None], 3, axis=-1).astype(float))  # full corrections where the gate is off
-    ref = FormationCore(cfgs["diverted"], 4)
-    ro = ref.reset(seeds=range(4))
-    for _ in range(ref.max_steps - 1):
-        ro = ref.step(np.zeros((4, 4, 3))).obs
+    ref, _ = to_last_step()
     assert np.array_equal(ref.state, state)
     ref.step(np.zeros((4, 4, 3)))
     assert off.any() and np.array_equal(ref.state, core.state)

@@ -1,7 +1,5 @@
 """The batched core behind the Gymnasium and SB3 entry points: same physics, SB3 semantics, checkers."""
 
-import os
-
 import gymnasium
 import numpy as np
 import pytest
@@ -11,18 +9,14 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
 import formation_env
-from baselines.reference_scores import SHIPPED_MODEL
-from baselines.sb3_policy import load_meta
 from formation_env.config import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.kernels import PARALLEL_THRESHOLD
 from formation_env.sb3 import make_vec_env
 from formation_env.vector import FormationGymEnv, FormationVectorEnv
+from test_env_api import MODEL_SCENARIOS, MODEL_SETTINGS  # the shipped model's settings, from its JSON
 
 CONFIGS = [(s, a) for s in formation_env.scenario_names() for a in ACTION_TYPES]
-# The settings the shipped model flies with (its JSON), as in test_env_api.
-MODEL_SETTINGS = load_meta(os.path.join(os.path.dirname(os.path.dirname(__file__)), SHIPPED_MODEL))["env"]
-MODEL_SCENARIOS = ("forest_dense", "u_trap", "v_forest", "forest_6", "train_traps")
 
 
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
