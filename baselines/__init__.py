@@ -11,8 +11,9 @@ Each maps observations to actions: ``policy(obs_dict) -> action_dict`` for a Pet
 
 from baselines.apf_los import APFLOSPolicy
 from baselines.apf_pd import APFPDPolicy
-from baselines.common import Policy, make_policy
+from baselines.common import Policy
 from baselines.pd import PDPolicy
 from baselines.random_policy import RandomPolicy
+from baselines.registry import make_policy, policy_names
 
-__all__ = ["APFLOSPolicy", "APFPDPolicy", "PDPolicy", "Policy", "RandomPolicy", "make_policy"]
+__all__ = ["APFLOSPolicy", "APFPDPolicy", "PDPolicy", "Policy", "RandomPolicy", "make_policy", "policy_names"]

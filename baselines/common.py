@@ -1,4 +1,5 @@
-"""What every baseline shares: the dict/array interface and the mapping of a setpoint to an action."""
+"""What every baseline shares: the dict/array interface, and a setpoint flown with the env's
+action type (its :meth:`~formation_env.actions.ActionType.from_setpoint`)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_env import observations as O
 from formation_env.config import FormationConfig
-from formation_env.control import pd_control
-from formation_env.guidance import lead_time, led_target, residual_guidance
+from formation_env.guidance import lead_time, led_target
 
 
 def _config_of(env_or_config: Any) -> FormationConfig:
@@ -29,7 +28,8 @@ class Policy:
     def __init__(self, env_or_config: Any):
         self.config = cfg = _config_of(env_or_config)
         self.layout = cfg.observation_layout
-        self.action_dim = 3 if cfg.action_type == "position" else 4
+        self.action = cfg.action
+        self.action_dim = self.action.dim
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:
         raise NotImplementedError
@@ -47,9 +47,9 @@ class Policy:
 
 class SetpointPolicy(Policy):
     """A policy that chooses a position setpoint relative to the quadrotor and flies it with the
-    env's action type: directly for ``position``; as the correction of the env's APF setpoint for
-    ``apf_residual``; through the PD cascade of :mod:`formation_env.control` (evaluated once per
-    agent step) for ``thrust_torque``."""
+    env's action type (:meth:`formation_env.actions.ActionType.from_setpoint`): directly for
+    ``position``; as the correction of the env's APF setpoint for ``apf_residual``; through the
+    PD cascade (evaluated once per agent step) for ``thrust_torque``."""
 
     def __init__(self, env_or_config: Any, lead: bool = True):
         super().__init__(env_or_config)
@@ -64,47 +64,4 @@ class SetpointPolicy(Policy):
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:
         obs = np.asarray(obs, dtype=np.float32)
-        sp = self.setpoint(obs)
-        cfg = self.config
-        if cfg.action_type == "position":
-            pxy, pz = cfg.position_range
-            return np.clip(sp / np.array([pxy, pxy, pz]), -1.0, 1.0).astype(np.float32)
-        if cfg.action_type == "apf_residual":  # the correction that turns the env's base setpoint into ours
-            base = residual_guidance(obs, self.layout, cfg)[0]
-            rxy, rz = cfg.residual_range
-            return np.clip((sp - base) / np.array([rxy, rxy, rz]), -1.0, 1.0).astype(np.float32)
-        # thrust_torque: the PD cascade on the observed state, the quadrotor at the horizontal origin.
-        state = np.zeros(obs.shape[:-1] + (12,))
-        state[..., 2] = obs[..., O.ALTITUDE]
-        state[..., 3:6] = obs[..., O.VELOCITY]
-        state[..., 6:9] = obs[..., O.ATTITUDE]
-        state[..., 9:12] = obs[..., O.RATES]
-        target = sp.copy()
-        target[..., 2] += state[..., 2]
-        u = pd_control(state, target, cfg.gains, cfg.limits, cfg.quad)
-        lim = cfg.limits
-        a = np.stack([2.0 * u[..., 0] / lim.max_thrust(cfg.quad) - 1.0, u[..., 1] / lim.max_torque_xy,
-                      u[..., 2] / lim.max_torque_xy, u[..., 3] / lim.max_torque_z], axis=-1)
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
-
-
-def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Policy:
-    """A baseline by name: ``apf``, ``apf_los``, ``pd`` or ``random``; or a saved SB3 model by its path."""
-    from baselines.apf_los import APFLOSPolicy
-    from baselines.apf_pd import APFPDPolicy
-    from baselines.pd import PDPolicy
-    from baselines.random_policy import RandomPolicy
-
-    if name == "apf":
-        return APFPDPolicy(env_or_config)
-    if name == "apf_los":
-        return APFLOSPolicy(env_or_config)
-    if name == "pd":
-        return PDPolicy(env_or_config)
-    if name == "random":
-        return RandomPolicy(env_or_config, seed=seed)
-    if name.endswith(".zip"):
-        from baselines.sb3_policy import SB3Policy
-
-        return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
-    raise ValueError(f"unknown policy {name!r}; valid: 'apf', 'apf_los', 'pd', 'random' or the path of a saved SB3 model (.zip)")
+        return self.action.from_setpoint(self.setpoint(obs), obs, self.config)

@@ -15,8 +15,12 @@ import sys
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from scipy import stats
 
-from formation_env.config import FormationConfig, make_config, to_dict
+from baselines.registry import make_policy
+from baselines.sb3_policy import load_meta
+from formation_env.config import FormationConfig, to_dict
+from formation_env.scenarios import make_config
 from formation_env.core import METRICS, FormationCore
 
 # Rates are proportions (Wilson interval); the rest are means (Student t interval).
@@ -79,15 +83,6 @@ def run_episodes(
     return results
 
 
-def _t_quantile(df: int) -> float:
-    try:
-        from scipy.stats import t
-
-        return float(t.ppf(0.975, df))
-    except ImportError:  # pragma: no cover - scipy comes with the baselines extra
-        return 1.96
-
-
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Mean and 95% interval of every metric over the episodes.
 
@@ -101,19 +96,16 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
         fin = vals[np.isfinite(vals)]
         n = len(fin)
         if m in RATE_METRICS:
-            k, n_all, z = float(fin.sum()), len(vals), 1.959963984540054
-            p = k / n_all
-            den = 1 + z * z / n_all
-            mid = (p + z * z / (2 * n_all)) / den
-            half = z * math.sqrt(p * (1 - p) / n_all + z * z / (4 * n_all * n_all)) / den
-            low = 0.0 if k == 0 else max(0.0, mid - half)
-            high = 1.0 if k == n_all else min(1.0, mid + half)
-            out[m] = {"mean": p, "low": low, "high": high, "n": n_all}
+            k, n_all = int(round(fin.sum())), len(vals)
+            ci = stats.binomtest(k, n_all).proportion_ci(confidence_level=0.95, method="wilson")
+            low = 0.0 if k == 0 else max(0.0, float(ci.low))
+            high = 1.0 if k == n_all else min(1.0, float(ci.high))
+            out[m] = {"mean": k / n_all, "low": low, "high": high, "n": n_all}
         elif n == 0:
             out[m] = {"mean": float("nan"), "low": float("nan"), "high": float("nan"), "n": 0}
         else:
             mean = float(fin.mean())
-            half = _t_quantile(n - 1) * float(fin.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+            half = float(stats.t.ppf(0.975, n - 1)) * float(fin.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
             out[m] = {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
     return out
 
@@ -161,11 +153,7 @@ def json_safe(x: Any) -> Any:
 def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, progress: bool = False,
              **overrides: Any) -> dict[str, Any]:
     """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``."""
-    from baselines.common import make_policy
-
     if policy_name.endswith(".zip"):  # a saved model brings the settings its spaces depend on
-        from baselines.sb3_policy import load_meta
-
         overrides = {**load_meta(policy_name)["env"], **overrides}
     cfg = make_config(scenario, **overrides)
     policy = make_policy(policy_name, cfg, seed=seed)

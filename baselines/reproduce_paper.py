@@ -23,9 +23,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from baselines.common import make_policy
+from baselines.registry import make_policy
 from baselines.evaluate import json_safe, format_table, run_episodes, summarize
-from formation_env.config import make_config
+from formation_env.scenarios import make_config
 
 RUNS = (
     ("fig8", "paper_open", "pd", "Fig. 8: no obstacle, PD only"),

@@ -3,7 +3,7 @@
     python -m baselines.step_response
 """
 
-from formation_env.control import step_response_metrics
+from formation_env.simulate import step_response_metrics
 
 
 def main() -> None:

@@ -28,7 +28,8 @@ import numpy as np
 
 from baselines.evaluate import json_safe, run_episodes, summarize
 from baselines.sb3_policy import norm_path
-from formation_env.config import make_config, to_dict
+from formation_env.config import to_dict
+from formation_env.scenarios import make_config
 from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
 
 # Hyperparameters per algorithm (CLI flags override the common ones).

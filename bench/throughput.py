@@ -4,6 +4,7 @@
     python bench/throughput.py --quick           # fewer configurations, shorter runs
     python bench/throughput.py --peers DIR       # add the peers' results (bench-peers JSON) side by side
     python bench/throughput.py --ppo             # also: the share of SB3 PPO's wall time spent in the env
+    python bench/throughput.py --start-only      # only the cold and warm start rows
 
 Protocol, the same as ``shared/bench-peers/_timing.py``: random actions sampled from the action
 space (per agent from ``env.action_space(agent).sample()`` for the ParallelEnv, one uniform draw
@@ -160,13 +161,14 @@ def physics_only(num_agents=12288, repeats=5):
     """One agent step of closed-loop physics (5 RK4 substeps, PD at every stage) for ``num_agents``:
     the compiled kernel against the same equations evaluated with numpy (dynamics.derivative and
     control.pd_control, the public vectorised API)."""
-    from formation_env import kernels
-    from formation_env.config import make_config
     from formation_env.control import pd_control
     from formation_env.dynamics import derivative
+    from formation_env.kernels.records import Vehicle
+    from formation_env.scenarios import make_config
+    from formation_env.simulate import fly_setpoints
 
     cfg = make_config("paper_obstacle")
-    P, K, L = cfg.quad.as_array(), cfg.gains.as_array(), cfg.limits.as_array(cfg.quad)
+    vehicle = Vehicle(cfg.quad.as_array(), cfg.gains.as_array(), cfg.limits.as_array(cfg.quad))
     rng = np.random.default_rng(0)
     s0 = np.zeros((num_agents, 12))
     s0[:, 2] = 1.0
@@ -187,8 +189,7 @@ def physics_only(num_agents=12288, repeats=5):
 
     def kernel_step(s):
         s = s.copy()
-        kernels.advance(s, sp, kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(num_agents, bool), 3,
-                        np.zeros((num_agents // 3, 0, 3)), np.zeros((num_agents // 3, 0), bool), 0.15, P, K, L, h, k)
+        fly_setpoints(s, sp, vehicle, h, k)
         return s
 
     out = {}
@@ -235,6 +236,49 @@ def ppo_env_share(num_envs=16, timesteps=40_000):
             "env_s": spent["t"], "env_share": spent["t"] / wall}
 
 
+# ----------------------------------------------------------------------------- start-up
+START_SNIPPET = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+import formation_env
+from formation_env.core import FormationCore
+core = FormationCore(formation_env.make_config("paper_obstacle"), {envs})
+core.reset(seeds=list(range({envs})))
+core.step(np.zeros(({envs}, 3, core.action_dim)))
+print(time.perf_counter() - t0)
+"""
+
+
+def start_time(envs: int, cache_dir: str | None) -> float:
+    """Seconds from a fresh interpreter to the end of the first step of ``envs`` x 3 quadrotors:
+    with numba's cache in ``cache_dir`` (an empty folder: a cold start that compiles), or with the
+    package's own cache (None: after ``make install`` or ``python -m formation_env.warmup``)."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    else:
+        env.pop("NUMBA_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", START_SNIPPET.format(envs=envs)], capture_output=True, text=True,
+                         check=True, env=env).stdout
+    return float(out.strip().splitlines()[-1])
+
+
+def start_rows() -> list[dict]:
+    """Cold (empty cache: every kernel compiled) and warm (cached) start, at 1 x 3 and 1024 x 3."""
+    import tempfile
+
+    rows = []
+    for envs in (1, 1024):
+        with tempfile.TemporaryDirectory() as empty:
+            cold = start_time(envs, empty)
+        start_time(envs, None)  # fill the package's cache if the warm-up did not
+        warm = statistics.median(start_time(envs, None) for _ in range(3))
+        rows.append({"num_envs": envs, "num_agents": 3, "cold_s": cold, "warm_s": warm})
+        print(f"start-up, {envs} x 3: cold (empty numba cache) {cold:.1f} s, warm (cached) {warm:.1f} s", flush=True)
+    return rows
+
+
 # ----------------------------------------------------------------------------- driver
 def fmt(x):
     if not np.isfinite(x):
@@ -263,6 +307,7 @@ def main(argv=None):
     ap.add_argument("--ppo", action="store_true", help="measure the env's share of SB3 PPO's wall time (16 envs)")
     ap.add_argument("--out", default=os.path.join(HERE, "results.json"), help="JSON output (default bench/results.json)")
     ap.add_argument("--one", nargs=3, metavar=("KIND", "B", "N"), help=argparse.SUPPRESS)
+    ap.add_argument("--start-only", action="store_true", help="only the cold and warm start rows")
     ap.add_argument("--compare-only", action="store_true",
                     help="do not measure: compare the rows already in --out with the --peers results")
     args = ap.parse_args(argv)
@@ -277,6 +322,9 @@ def main(argv=None):
         return 0
     if args.one:  # a single configuration in this process (called by the driver for clean memory figures)
         print(json.dumps(run_one(args.one[0], int(args.one[1]), int(args.one[2]), args.min_time, args.repeats)))
+        return 0
+    if args.start_only:
+        print(json.dumps(start_rows()))
         return 0
     min_time = 1.0 if args.quick else args.min_time
     rows = []
@@ -301,6 +349,7 @@ def main(argv=None):
               + ", ".join(f"N={k}: {v:.0f}" for k, v in sorted(per_agent.items())))
     result = {"date": str(datetime.date.today()), "machine": platform.platform(), "cpu_count": os.cpu_count(),
               "rows": rows}
+    result["start"] = start_rows()
     ph = physics_only()
     result["physics_only"] = ph
     print(f"physics of one agent step, {ph['num_agents']} agents: numpy {1e3 * ph['numpy_s']:.1f} ms, "

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from formation_env.config import FormationConfig, make_config
+from formation_env.config import FormationConfig
+from formation_env.scenarios import make_config
 from formation_env.env import FormationParallelEnv
 from formation_env.scenarios import scenario_names
 from formation_env.vector import register as _register_gymnasium

@@ -7,52 +7,27 @@ its default here or in the scenario that sets it, and nowhere else.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.actions import ACTION_TYPES as ACTION_TYPE_OBJECTS
+from formation_env.actions import ActionType, action_type
 from formation_env.apf import APFParams
 from formation_env.control import Gains, Limits
 from formation_env.dynamics import QuadParams
 from formation_env.formation import LeaderPath, formation_offsets, make_path
+from formation_env.guidance import RESIDUAL_BASES, RESIDUAL_GATES
 from formation_env.observations import ObservationLayout
+from formation_env.rewards import RewardWeights
 from formation_env.world import Bounds
 
-ACTION_TYPES = ("position", "thrust_torque", "apf_residual")
-# What an apf_residual action corrects: the paper's APF + PD setpoint, or the same kept to a
-# clear line of sight (formation_env.guidance.line_of_sight, not the paper's).
-RESIDUAL_BASES = ("apf", "apf_los")
-# Where an apf_residual correction acts: wherever the AP search runs ("search": a repulsor is near),
-# or only where its setpoint is not the slot target ("diverted": the search turned the quadrotor
-# away from the straight line to its slot, so a formation at rest between near neighbours keeps
-# the base's precision).
-RESIDUAL_GATES = ("search", "diverted")
-# Agent step (s) when ctrl_dt is not given: a setpoint is held for 0.1 s; raw thrust and torques
-# need a faster loop to stabilise the attitude.
-DEFAULT_CTRL_DT = {"position": 0.1, "thrust_torque": 0.02, "apf_residual": 0.1}
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the named reward terms (see :mod:`formation_env.rewards`)."""
-
-    formation: float = 1.0  # per step, times exp(-slot error / formation_scale)
-    formation_scale: float = 1.0  # m
-    collision: float = 10.0  # once, on hitting an obstacle or another quadrotor
-    crash: float = 10.0  # once, on hitting the ground, flipping, or leaving the bounds
-    effort: float = 0.01  # per step, times the mean squared normalised action
-    proximity: float = 0.2  # per step, times max(0, 1 - clearance / safety_margin)
-    safety_margin: float = 0.5  # m
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"reward weight {f.name} must be a non-negative finite number, got {v!r}")
-        if self.formation_scale <= 0 or self.safety_margin <= 0:
-            raise ValueError("formation_scale and safety_margin must be positive")
+# Names kept here for the config's readers; the action types themselves live in
+# formation_env.actions, the residual's bases and gates in formation_env.guidance.
+ACTION_TYPES = tuple(ACTION_TYPE_OBJECTS)
 
 
 @dataclass(frozen=True)
@@ -82,7 +57,7 @@ class FormationConfig:
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
     sim_dt: float = 0.02  # s, RK4 step of the physics
-    ctrl_dt: float | None = None  # s, agent step; default DEFAULT_CTRL_DT[action_type]
+    ctrl_dt: float | None = None  # s, agent step; default: the action type's default_ctrl_dt
     episode_seconds: float = 35.0
     success_tolerance: float = 0.1  # m, final formation error that counts as formed
     bounds: Bounds = field(default_factory=Bounds)
@@ -94,8 +69,13 @@ class FormationConfig:
 
     # ------------------------------------------------------------------ derived
     @property
+    def action(self) -> ActionType:
+        """The :class:`formation_env.actions.ActionType` of ``action_type``."""
+        return action_type(self.action_type)
+
+    @property
     def agent_dt(self) -> float:
-        return DEFAULT_CTRL_DT[self.action_type] if self.ctrl_dt is None else float(self.ctrl_dt)
+        return self.action.default_ctrl_dt if self.ctrl_dt is None else float(self.ctrl_dt)
 
     @property
     def substeps(self) -> int:
@@ -109,11 +89,11 @@ class FormationConfig:
     def neighbors_observed(self) -> int:
         return min(self.num_agents - 1, 6) if self.num_neighbors is None else int(self.num_neighbors)
 
-    @property
+    @functools.cached_property
     def observation_layout(self) -> ObservationLayout:
         """Where each quantity sits in an agent's observation (guidance entries for apf_residual)."""
         return ObservationLayout(self.neighbors_observed, int(self.num_obstacles_observed), self.sensing_radius,
-                                 guidance=self.action_type == "apf_residual")
+                                 guidance=self.action.observes_guidance)
 
     @property
     def path(self) -> LeaderPath:
@@ -163,8 +143,7 @@ class FormationConfig:
         """Raise ValueError naming the problem if the configuration cannot be flown."""
         if int(self.num_agents) != self.num_agents or self.num_agents < 1:
             raise ValueError(f"num_agents must be a positive integer, got {self.num_agents!r}")
-        if self.action_type not in ACTION_TYPES:
-            raise ValueError(f"unknown action_type {self.action_type!r}; valid: {list(ACTION_TYPES)}")
+        action_type(self.action_type)  # raises, listing the valid names
         for name in ("sim_dt", "episode_seconds", "quad_radius", "sensing_radius", "altitude", "success_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
@@ -263,20 +242,9 @@ def to_dict(cfg: FormationConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in dataclasses.fields(cfg):
         v = getattr(cfg, f.name)
-        if dataclasses.is_dataclass(v):
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
             v = dataclasses.asdict(v)
         elif callable(v) or not isinstance(v, (str, int, float, tuple, list, type(None))):
             v = repr(v)
         out[f.name] = v
     return out
-
-
-def make_config(scenario: str | None = None, **overrides: Any) -> FormationConfig:
-    """The named scenario's config with ``overrides`` applied and validated."""
-    from formation_env.scenarios import get_scenario
-
-    name = "paper_obstacle" if scenario is None else scenario
-    base = dict(get_scenario(name))
-    base["scenario"] = name
-    base.update(overrides)
-    return from_dict(base)

@@ -24,7 +24,8 @@ Choices the paper leaves open (all in :class:`Gains` and :class:`Limits`):
   ``phidd = u2 / Ixx``, so ``kp = I wn^2``, ``kd = 2 I zeta wn``. Position: with a fast attitude
   loop ``xdd ~ g theta``, so ``kp = wn^2 / g``, ``kd = 2 zeta wn / g``. Bandwidths are spaced
   by a factor of 8 between the position and attitude loops (2 and 16 rad/s), damping 0.9.
-  Measured step responses are in ``docs/control.md`` (``python -m baselines.step_response``).
+  Measured step responses are in ``docs/control.md`` (``python -m baselines.step_response``,
+  :func:`formation_env.simulate.step_response_metrics`).
 * The desired velocities (``xb_d``, ``yb_d``, ``z_d`` rates) come with the setpoint (zero for a
   plain position setpoint); the desired attitude rates are zero.
 * ``xb, yb`` rates are the velocity rotated into the yaw frame (eqs. 13-16 applied to the
@@ -179,45 +180,6 @@ def pd_control(
         raise ValueError(f"setpoint must have shape (..., 3), (..., 6) or (..., 7), got {sp.shape}")
     full = np.zeros(sp.shape[:-1] + (SETPOINT_DIM,))
     full[..., : sp.shape[-1]] = sp
-    u = pd_law(*(s[..., i] for i in range(STATE_DIM)), *(full[..., i] for i in range(SETPOINT_DIM)),
-               gains.as_array(), limits.as_array(params), params.mass, params.g)
+    columns = [s[..., i] for i in range(STATE_DIM)] + [full[..., i] for i in range(SETPOINT_DIM)]
+    u = pd_law(*columns, gains.as_array(), limits.as_array(params), params.mass, params.g)  # type: ignore[call-arg]
     return np.stack(np.broadcast_arrays(*u), axis=-1)
-
-
-def step_response(axis: str, size: float = 1.0, t_end: float = 10.0, dt: float = 0.005,
-                  gains: Gains = Gains(), limits: Limits = Limits(), params: QuadParams = QuadParams()):
-    """Closed-loop response from hover at z = 1 m to a setpoint ``size`` m away along ``axis``
-    (``"x"``, ``"y"`` or ``"z"``). Returns times (T,) and states (T, 12)."""
-    from formation_env import kernels
-
-    k = "xyz".index(axis)
-    s = np.zeros((1, STATE_DIM))
-    s[0, 2] = 1.0
-    sp = np.zeros((1, SETPOINT_DIM))
-    sp[0, :3] = s[0, :3]
-    sp[0, k] += size
-    n = int(round(t_end / dt))
-    out = np.empty((n + 1, STATE_DIM))
-    out[0] = s[0]
-    args = (kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(1, dtype=bool), 1, kernels._NO_OBSTACLES,
-            kernels._NO_MASK, 0.0, params.as_array(), gains.as_array(), limits.as_array(params), dt, 1)
-    for i in range(n):
-        kernels.advance(s, sp, *args)
-        out[i + 1] = s[0]
-    return np.arange(n + 1) * dt, out
-
-
-def step_response_metrics(size: float = 1.0, **kw) -> dict[str, dict[str, float]]:
-    """Rise time (10-90%, s), overshoot (fraction) and 2% settling time (s) for z and x/y steps."""
-    res = {}
-    for name, axis in (("z", "z"), ("xy", "x")):
-        t, s = step_response(axis, size, **kw)
-        k = "xyz".index(axis)
-        y = (s[:, k] - s[0, k]) / size
-        rise = t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]
-        outside = np.flatnonzero(np.abs(y - 1.0) > 0.02)
-        settle = t[min(outside[-1] + 1, len(t) - 1)] if len(outside) else 0.0
-        res[name] = {"rise_time": float(rise), "overshoot": float(max(y.max() - 1.0, 0.0)),
-                     "settling_time": float(settle), "max_tilt_deg": float(np.rad2deg(np.abs(s[:, 6:8]).max()))}
-    return res
-

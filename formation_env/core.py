@@ -18,9 +18,35 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.config import FormationConfig
-from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
-from formation_env.observations import observe
+from formation_env.dynamics import POS, STATE_DIM, X, Y
+from formation_env.kernels.records import (
+    ACC_MIN_CLEARANCE,
+    ACC_ROWS,
+    ENV_DONE,
+    ENV_TRUNCATED,
+    EVENT_AGENT,
+    EVENT_CRASH,
+    EVENT_OBSTACLE,
+    EVENT_OUT_OF_BOUNDS,
+    EVENT_ROWS,
+    EVENT_TERMINATED,
+    FLAG_OBSTACLE,
+    FLAGS_COLLIDED,
+    FLAGS_CRASHED,
+    REAL_CLEARANCE,
+    REAL_REWARD,
+    REAL_ROWS,
+    REAL_SLOT_ERROR,
+    REAL_TERMS,
+    Episode,
+    Formation,
+    Rules,
+    Vehicle,
+    World,
+    nearest_scratch,
+)
 from formation_env.rewards import TERMS, weights_array
+from formation_env.simulate import observe, sensor_of
 
 METRICS = (
     "success", "obstacle_collisions", "agents_collided", "inter_agent_collisions", "crashes",
@@ -46,8 +72,8 @@ class StepResult:
     crashed: NDArray[np.bool_]  # (B, N): ground or flipped
     out_of_bounds: NDArray[np.bool_]  # (B, N)
     # The same per-agent values packed (the fields above are views of these), for callers that read
-    # one environment's row of all of them: (8, B, N) slot_error, clearance, reward and the terms in
-    # TERMS order; (5, B, N) terminated, obstacle_collision, agent_collision, crashed, out_of_bounds.
+    # one environment's row of all of them: rows REAL_* (REAL_ROWS, B, N) and EVENT_* (EVENT_ROWS,
+    # B, N) of formation_env.kernels.records.
     real: NDArray[np.float64]
     events: NDArray[np.bool_]
 
@@ -67,63 +93,45 @@ class FormationCore:
         self._offsets_xy = np.ascontiguousarray(self.offsets[:, :2])
         self.start = c.start_positions()
         self.layout = c.observation_layout
-        self.action_dim = 4 if c.action_type == "thrust_torque" else 3
+        self.action = c.action
+        self.action_dim = self.action.dim
         self.dt = c.agent_dt
         self.max_steps = c.max_steps
-        self._P = c.quad.as_array()
-        self._K = c.gains.as_array()
-        self._L = c.limits.as_array(c.quad)
-        self._bounds = c.bounds.as_array()
         m = c.obstacle_capacity
         self.obstacles = np.zeros((b, m, 3))
         self.obstacle_mask = np.zeros((b, m), dtype=bool)
         if not callable(c.obstacles) and m:
             self.obstacles[:] = c.static_obstacles()
             self.obstacle_mask[:] = True
-        self.state = np.zeros((b, n, 12))
+        self.state = np.zeros((b, n, STATE_DIM))
         self.alive = np.zeros((b, n), dtype=bool)
         self.steps = np.zeros(b, dtype=np.int64)
         self._leader_table = self.leader(np.arange(self.max_steps + 1) * self.dt)
         # The first agent step at which the leader has reached its destination (never, for a closed path).
         d = self.path.duration
-        self._goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
+        goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
         self.rngs: list[np.random.Generator | None] = [None] * b
-        # Per-environment episode accumulators (5, B), updated by kernels.assess: squared slot errors
-        # and their count, touching pairs, mean reward, least obstacle clearance; and the OR of the
-        # agents' end flags (bits: 1 obstacle, 2 agent, 4 crash, 8 out of bounds).
-        self._acc = np.zeros((5, b))
-        self._acc[4] = np.inf
-        self._flags = np.zeros((b, n), dtype=np.int64)
-        # The kernels' scalars (see kernels._assess) and the scratch arrays every step reuses.
-        self._prm = np.array([c.altitude, c.sensing_radius, c.quad_radius, c.agent_dt, c.success_tolerance])
-        self._scratch = kernels.Scratch(b * n, self.layout.num_neighbors, self.layout.num_obstacles)
-        self._W = weights_array(c.reward)
-        if c.action_type in ("position", "apf_residual"):
-            self._mode = kernels.POSITION
-            pxy, pz = c.position_range
-            self._scale, self._offset = np.array([pxy, pxy, pz, 0.0]), np.zeros(4)
-            rxy, rz = c.residual_range
-            self._residual = np.array([rxy, rxy, rz])
-        else:
-            self._mode = kernels.THRUST_TORQUE
-            half = 0.5 * c.limits.max_thrust(c.quad)
-            lim = c.limits
-            self._scale = np.array([half, lim.max_torque_xy, lim.max_torque_xy, lim.max_torque_z])
-            self._offset = np.array([half, 0.0, 0.0, 0.0])
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
         self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
-        # apf_residual: what the APF search made of the last observation (which shows the first two),
-        # for the next step: the setpoint relative to the quadrotor (B, N, 3), whether the correction
-        # acts (B, N), and the sensed repulsors (positions (B, N, R, 2), contact radii and presence).
-        r = self.layout.num_neighbors + self.layout.num_obstacles
-        self._guidance = (np.zeros((b, n, 3)), np.zeros((b, n), dtype=bool), np.zeros((b, n, r, 2)),
-                          np.zeros((b, n, r)), np.zeros((b, n, r), dtype=bool))
+        # The episode accumulators (rows ACC_*) and the OR of each agent's end-flag bits, which the
+        # compiled step updates in place (see _episode), and the kernels' records every step reads.
+        self._acc = np.zeros((ACC_ROWS, b))
+        self._acc[ACC_MIN_CLEARANCE] = np.inf
+        self._flags = np.zeros((b, n), dtype=np.int64)
+        self._vehicle = Vehicle(c.quad.as_array(), c.gains.as_array(), c.limits.as_array(c.quad))
+        self._command = self.action.command(c)
+        self._sensor = sensor_of(self.layout, c.altitude)
+        self._rules = Rules(c.bounds.as_array(), weights_array(c.reward), float(c.agent_dt), float(c.success_tolerance),
+                            int(self.max_steps), goal_step)
+        self._nearest = nearest_scratch(b * n, self.layout.num_neighbors, self.layout.num_obstacles)
+        self._min_clearance, self._min_z = np.empty(b * n), np.empty(b * n)
+        self._action_cache = self.action.new_cache(b, n, self.layout)
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
         """Episode time (B,) in s."""
-        return self.steps * self.dt
+        return self.steps * np.float64(self.dt)
 
     def slots(self, t: NDArray | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Slot positions and velocities (B, N, 3) at times ``t`` (B,) (default: now)."""
@@ -163,9 +171,9 @@ class FormationCore:
         noise = np.empty((len(idx), n, 2))
         for k, e in enumerate(idx):  # each environment draws from its own generator
             seed = None if seeds is None else seeds[k]
-            if seed is not None or self.rngs[e] is None:
-                self.rngs[e] = np.random.default_rng(seed)
             rng = self.rngs[e]
+            if seed is not None or rng is None:
+                rng = self.rngs[e] = np.random.default_rng(seed)
             noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
             if callable(c.obstacles):
                 gen = np.asarray(c.obstacles(rng), dtype=np.float64).reshape(-1, 3)
@@ -176,21 +184,19 @@ class FormationCore:
                 self.obstacles[e, : len(gen)] = gen
                 self.obstacle_mask[e] = False
                 self.obstacle_mask[e, : len(gen)] = True
-        start = np.zeros((len(idx), n, 12))
-        start[:, :, 0:3] = self.start
-        start[:, :, 0:2] += noise
+        start = np.zeros((len(idx), n, STATE_DIM))
+        start[:, :, POS] = self.start
+        start[:, :, X : Y + 1] += noise
         self.state[idx] = start
         self.alive[idx] = True
         self.steps[idx] = 0
-        self._acc[:4, idx] = 0.0
-        self._acc[4, idx] = np.inf
+        self._acc[:, idx] = 0.0
+        self._acc[ACC_MIN_CLEARANCE, idx] = np.inf
         self._flags[idx] = 0
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
-        if self.layout.guidance:
-            for cached, new in zip(self._guidance, self._guide(obs)):
-                cached[idx] = new
+        self.action.observed(obs, self._action_cache, idx, c)
         self._last_err[idx] = err
         full = self._obs if in_place else self._obs.copy()
         full[idx] = obs
@@ -208,24 +214,8 @@ class FormationCore:
     def observe(self) -> NDArray[np.float32]:
         """Observations (B, N, D) of the current state, the live agents sensed."""
         obs = self._sense(slice(None), self.alive)[0]
-        if self.layout.guidance:
-            self._guide(obs)
+        self.action.observed(obs, None, slice(None), self.config)
         return obs
-
-    def _guide(self, obs: NDArray[np.float32]) -> tuple[NDArray, ...]:
-        """apf_residual: the APF + PD setpoint of each observation and whether the correction acts
-        (the AP search runs: a repulsor is near; with ``residual_gate="diverted"``, and its setpoint
-        is not the slot target), written into the observation's guidance entries; returns them and
-        the repulsors they came from (see ``self._guidance``). Agents not sensed (all-zero
-        observations) get a zero setpoint and no correction."""
-        c = self.config
-        reps = repulsors(obs, self.layout, c.quad_radius)
-        base, near = residual_guidance(obs, self.layout, c, reps)
-        g = self.layout.guidance_slice
-        low, high = self.layout._bounds
-        obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
-        obs[..., g.start + 3] = near
-        return (base, near, *reps)
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
@@ -240,41 +230,34 @@ class FormationCore:
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (b, n, self.action_dim):
             raise ValueError(f"actions must have shape {(b, n, self.action_dim)}, got {actions.shape}")
-        if c.action_type == "apf_residual":
-            # The paper's APF + PD setpoint from the observation the agents just had (its guidance
-            # entries), corrected. The correction acts where the AP search runs (a repulsor near);
-            # elsewhere the setpoint is the baseline's, so that the formation's precision at its slots
-            # is the baseline's too.
-            base, near, *reps = self._guidance
-            setpoint = base + np.clip(actions, -1.0, 1.0) * self._residual * near[..., None]
-            if c.residual_safety:  # the APF's own admissibility, applied to the corrected setpoint
-                setpoint = safe_setpoint(tuple(reps), c.apf, setpoint, base)
-            flat_actions = (setpoint / self._scale[:3]).reshape(b * n, -1)
-        else:
-            flat_actions = np.ascontiguousarray(actions).reshape(b * n, -1)
+        kernel_actions = self.action.kernel_actions(actions, self._action_cache, c)
         active = self.alive.copy()
         flat_active = active.reshape(-1)
-        state = self.state.reshape(b * n, 12)
-        min_clear, min_z = kernels.advance(
-            state, flat_actions, self._mode, self._scale, self._offset, flat_active, n, self.obstacles,
-            self.obstacle_mask, c.quad_radius, self._P, self._K, self._L, c.sim_dt, c.substeps, self._scratch)
+        state = self.state.reshape(b * n, STATE_DIM)
+        world = World(n, self.obstacles, self.obstacle_mask, float(c.quad_radius))
+        min_clear, min_z = kernels.advance(state, kernel_actions, self._command, flat_active, world, self._vehicle,
+                                           c.sim_dt, c.substeps, self._min_clearance, self._min_z)
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
         # time to goal) in one compiled pass.
-        obs, real, events, env_out = kernels.assess(
-            state, flat_active, self._leader_table[self.steps], self._offsets_xy, self.obstacles, self.obstacle_mask,
-            n, self.layout.num_neighbors, self.layout.num_obstacles, self._prm, self.layout._bounds, min_clear, min_z,
-            actions.reshape(b * n, -1), self._bounds, self._W, self.alive.reshape(-1), self._flags.reshape(-1),
-            self._last_err.reshape(-1), self._acc, self.steps, self._goal_time, self.max_steps, self._goal_step,
-            self._scratch)
-        obs = obs.reshape(b, n, -1)
-        if self.layout.guidance:
-            self._guidance = self._guide(obs)
+        out, env_flags = kernels.assess(
+            state, flat_active, np.ascontiguousarray(actions).reshape(b * n, -1), min_clear, min_z,
+            Formation(self._leader_table[self.steps], self._offsets_xy), world, self._sensor, self._rules,
+            self._episode(), self._nearest)
+        obs = out.obs.reshape(b, n, -1)
+        self.action.observed(obs, self._action_cache, slice(None), c)
         self._obs = obs
-        real = real.reshape(8, b, n)
-        events = events.reshape(5, b, n)
-        return StepResult(obs, real[2], dict(zip(TERMS, real[3:])), events[0], env_out[0], active, env_out[1],
-                          real[0], real[1], events[1], events[2], events[3], events[4], real, events)
+        real = out.real.reshape(REAL_ROWS, b, n)
+        events = out.events.reshape(EVENT_ROWS, b, n)
+        return StepResult(obs, real[REAL_REWARD], dict(zip(TERMS, real[REAL_TERMS:])), events[EVENT_TERMINATED],
+                          env_flags[ENV_TRUNCATED], active, env_flags[ENV_DONE], real[REAL_SLOT_ERROR],
+                          real[REAL_CLEARANCE], events[EVENT_OBSTACLE], events[EVENT_AGENT], events[EVENT_CRASH],
+                          events[EVENT_OUT_OF_BOUNDS], real, events)
+
+    def _episode(self) -> Episode:
+        """The episode's bookkeeping as the compiled step updates it: views of the core's arrays."""
+        return Episode(self.alive.reshape(-1), self._flags.reshape(-1), self._last_err.reshape(-1), self._acc,
+                       self.steps, self._goal_time)
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:
@@ -290,17 +273,17 @@ class FormationCore:
         envs = np.asarray(envs, dtype=np.int64)
         c = self.config
         final = _formation_error(self._last_err[envs])
-        sq, count, pairs, ret, min_clear = (a[envs] for a in self._acc)
+        sq, count, pairs, ret, min_clear = (a[envs] for a in self._acc)  # rows ACC_*, in order
         f = self._flags[envs]
-        collided = (f & 3) != 0
-        crashed = (f & 12) != 0
+        collided = (f & FLAGS_COLLIDED) != 0
+        crashed = (f & FLAGS_CRASHED) != 0
         complete = np.full(len(envs), self.path.duration == np.inf) | (self.time()[envs] >= self.path.duration - 1e-9)
         success = ~collided.any(axis=1) & ~crashed.any(axis=1) & complete & (final < c.success_tolerance)
         with np.errstate(invalid="ignore", divide="ignore"):
             rmse = np.where(count > 0, np.sqrt(sq / np.maximum(count, 1.0)), np.inf)
         columns = {
             "success": success.astype(float),
-            "obstacle_collisions": ((f & 1) != 0).sum(axis=1).astype(float),
+            "obstacle_collisions": ((f & FLAG_OBSTACLE) != 0).sum(axis=1).astype(float),
             "agents_collided": collided.sum(axis=1).astype(float),
             "inter_agent_collisions": pairs,
             "crashes": crashed.sum(axis=1).astype(float),

@@ -14,8 +14,8 @@ body rates. It is shipped exactly as printed (eqs. 1-6 carry no sign errors).
 
 The equations are written once, in :func:`accelerations`, with elementwise numpy operations
 only, so the same source runs vectorised here and compiled per element in
-:mod:`formation_env.kernels` (the env's integrator). :func:`step` calls that kernel: there is a
-single implementation of the physics and of RK4.
+:mod:`formation_env.kernels` (the env's integrator). :func:`formation_env.simulate.step`
+integrates them through that kernel: there is a single implementation of the physics and of RK4.
 """
 
 from __future__ import annotations
@@ -28,7 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 STATE_DIM = 4 * 3
 INPUT_DIM = 4
 
-# Named slices of the state vector: use these instead of bare indices.
+# Named entries and slices of the state vector: use these instead of bare indices.
+X, Y, Z, VX, VY, VZ, PHI, THETA, PSI, PHI_DOT, THETA_DOT, PSI_DOT = range(STATE_DIM)
+U1, U2, U3, U4 = range(INPUT_DIM)
 POS = slice(0, 3)
 VEL = slice(3, 6)
 ATT = slice(6, 9)
@@ -115,7 +117,7 @@ def accelerations(phi, theta, psi, phid, thetad, psid, u1, u2, u3, u4, m, ixx, i
     return xdd, ydd, zdd, phidd, thetadd, psidd
 
 
-def _check(state: ArrayLike, u: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def check_state_and_input(state: ArrayLike, u: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     s = np.asarray(state, dtype=np.float64)
     w = np.asarray(u, dtype=np.float64)
     if s.shape[-1:] != (STATE_DIM,):
@@ -131,44 +133,16 @@ def _check(state: ArrayLike, u: ArrayLike) -> tuple[NDArray[np.float64], NDArray
 
 def derivative(state: ArrayLike, u: ArrayLike, params: QuadParams = QuadParams()) -> NDArray[np.float64]:
     """Time derivative of the state, eqs. 1-6. ``state`` (..., 12), ``u`` (..., 4) -> (..., 12)."""
-    s, w = _check(state, u)
+    s, w = check_state_and_input(state, u)
     acc = accelerations(
-        s[..., 6], s[..., 7], s[..., 8], s[..., 9], s[..., 10], s[..., 11],
-        w[..., 0], w[..., 1], w[..., 2], w[..., 3],
+        s[..., PHI], s[..., THETA], s[..., PSI], s[..., PHI_DOT], s[..., THETA_DOT], s[..., PSI_DOT],
+        w[..., U1], w[..., U2], w[..., U3], w[..., U4],
         params.mass, params.ixx, params.iyy, params.izz, params.g,
     )
     shape = np.broadcast_shapes(s.shape, w.shape[:-1] + (STATE_DIM,))
     out = np.empty(shape, dtype=np.float64)
-    out[..., 0:3] = s[..., 3:6]
-    out[..., 6:9] = s[..., 9:12]
-    for k, a in enumerate(acc[:3]):
-        out[..., 3 + k] = a
-    for k, a in enumerate(acc[3:]):
-        out[..., 9 + k] = a
+    out[..., POS] = s[..., VEL]
+    out[..., ATT] = s[..., RATES]
+    out[..., VEL] = np.stack(np.broadcast_arrays(*acc[:3]), axis=-1)
+    out[..., RATES] = np.stack(np.broadcast_arrays(*acc[3:]), axis=-1)
     return out
-
-
-def step(
-    state: ArrayLike,
-    u: ArrayLike,
-    params: QuadParams = QuadParams(),
-    dt: float = 0.01,
-    substeps: int = 1,
-) -> NDArray[np.float64]:
-    """Advance eqs. 1-6 by ``substeps`` classical RK4 steps of ``dt`` seconds, ``u`` held.
-
-    ``state`` (..., 12) and ``u`` (..., 4) broadcast over their batch dimensions; the result has
-    the broadcast shape. The caller's arrays are not modified.
-    """
-    from formation_env import kernels  # compiled lazily: importing dynamics stays cheap
-
-    s, w = _check(state, u)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-    batch = np.broadcast_shapes(s.shape[:-1], w.shape[:-1])
-    flat_s = np.ascontiguousarray(np.broadcast_to(s, batch + (STATE_DIM,)).reshape(-1, STATE_DIM)).copy()
-    flat_u = np.ascontiguousarray(np.broadcast_to(w, batch + (INPUT_DIM,)).reshape(-1, INPUT_DIM))
-    kernels.rk4_open_loop(flat_s, flat_u, params.as_array(), float(dt), int(substeps))
-    return flat_s.reshape(batch + (STATE_DIM,))

@@ -10,7 +10,8 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from formation_env.config import FormationConfig, make_config, to_dict
+from formation_env.config import FormationConfig, to_dict
+from formation_env.scenarios import make_config
 from formation_env.core import FormationCore
 from formation_env.render import RenderMixin
 from formation_env.rewards import TERMS

@@ -8,7 +8,7 @@ a batch of environments, each at its own time, costs one call.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +43,10 @@ class Polyline:
 
     points: tuple[tuple[float, float], ...]
     speed: float = 0.5  # m/s
+    # Derived in __post_init__: the points as an array, the arc length at each, the unit directions.
+    _pts: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _cum: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    _dir: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=np.float64)
@@ -127,9 +131,9 @@ def make_path(spec: "LeaderPath | str | Sequence[Sequence[float]]", speed: float
     """A path from a LeaderPath, a preset name (``"line"``, ``"circle"``) or a list of waypoints."""
     if isinstance(spec, LeaderPath):
         return spec
-    kw = {} if speed is None else {"speed": speed}
+    kw: dict[str, Any] = {} if speed is None else {"speed": speed}
     if isinstance(spec, str):
-        presets = {"line": lambda: Polyline(((0.0, 0.0), (12.0, 0.0)), **kw),
+        presets: dict[str, Callable[[], LeaderPath]] = {"line": lambda: Polyline(((0.0, 0.0), (12.0, 0.0)), **kw),
                    "circle": lambda: Circle(**kw),
                    "zigzag": lambda: Polyline(((0.0, 0.0), (4.0, 2.0), (8.0, -2.0), (12.0, 0.0)), **kw)}
         if spec not in presets:

@@ -17,6 +17,18 @@ from formation_env.apf import APFParams, clearance, select_setpoint
 from formation_env.control import Gains
 from formation_env.observations import ObservationLayout
 
+# The sensed repulsors of observations: positions (..., R, 2), contact radii and presence (..., R).
+Repulsors = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]
+
+# What an apf_residual action corrects: the paper's APF + PD setpoint, or the same kept to a
+# clear line of sight (line_of_sight, not the paper's).
+RESIDUAL_BASES = ("apf", "apf_los")
+# Where an apf_residual correction acts: wherever the AP search runs ("search": a repulsor is near),
+# or only where its setpoint is not the slot target ("diverted": the search turned the quadrotor
+# away from the straight line to its slot, so a formation at rest between near neighbours keeps
+# the base's precision).
+RESIDUAL_GATES = ("search", "diverted")
+
 
 def lead_time(gains: Gains) -> float:
     """With zero desired velocity the PD position loop trails a target moving at ``v`` by
@@ -29,7 +41,7 @@ def led_target(obs: NDArray, lead: float) -> NDArray[np.float64]:
     return obs[..., O.SLOT_ERROR].astype(np.float64) + lead * obs[..., O.SLOT_VELOCITY]
 
 
-def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float):
+def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float) -> Repulsors:
     """The sensed repulsors of an observation: positions (..., R, 2) relative to the quadrotor,
     contact radii (..., R) and presence (..., R). Neighbours touch at two quadrotor radii,
     obstacles at their radius plus the quadrotor's."""
@@ -41,7 +53,7 @@ def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float):
     return rep, radii, mask
 
 
-def safe_setpoint(reps: tuple, params: APFParams, proposed: NDArray, fallback: NDArray,
+def safe_setpoint(reps: Repulsors, params: APFParams, proposed: NDArray, fallback: NDArray,
                   samples: int = 4) -> NDArray[np.float64]:
     """``proposed`` setpoints (..., 3) where the straight line to them keeps clear of every sensed
     repulsor (``reps``, from :func:`repulsors`) and they end at least ``params.margin`` from its
@@ -53,7 +65,7 @@ def safe_setpoint(reps: tuple, params: APFParams, proposed: NDArray, fallback: N
 
 
 def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                 lead: float, with_active: bool = False, reps: tuple | None = None, los: bool = False):
+                 lead: float, with_active: bool = False, reps: Repulsors | None = None, los: bool = False):
     """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation;
     with ``los``, kept to a clear line of sight (:func:`line_of_sight`, not the paper's).
 
@@ -63,14 +75,15 @@ def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, pa
     """
     reps = repulsors(obs, layout, quad_radius) if reps is None else reps
     target = led_target(obs, lead)
-    sp_xy, active = select_setpoint(target[..., :2], *reps, params)
+    rep, radii, mask = reps
+    sp_xy, active = select_setpoint(target[..., :2], rep, radii, mask, params)
     sp = np.concatenate([sp_xy, target[..., 2:3]], axis=-1)
     if los:
         sp = line_of_sight(sp, active, reps, params)
     return (sp, active) if with_active else sp
 
 
-def _along_lines(points: NDArray, reps: tuple, samples: int) -> NDArray[np.float64]:
+def _along_lines(points: NDArray, reps: Repulsors, samples: int) -> NDArray[np.float64]:
     """Clearance (..., P, S) from the sensed repulsors ``reps`` (:func:`repulsors`) at ``samples``
     evenly spaced points of the straight lines from the quadrotor (the origin) to ``points``
     (..., P, 2), each line's end last."""
@@ -80,7 +93,7 @@ def _along_lines(points: NDArray, reps: tuple, samples: int) -> NDArray[np.float
     return clearance(flat, *reps).reshape(line.shape[:-1])
 
 
-def line_clearance(points: NDArray, reps: tuple, samples: int = 8) -> NDArray[np.float64]:
+def line_clearance(points: NDArray, reps: Repulsors, samples: int = 8) -> NDArray[np.float64]:
     """Least clearance (..., P) of the straight lines from the quadrotor (the origin) to ``points``
     (..., P, 2) from the sensed repulsors ``reps`` (:func:`repulsors`), checked at ``samples``
     evenly spaced points of each line, its end included."""
@@ -97,7 +110,7 @@ def _rings(step: float, ring_points: int) -> NDArray[np.float64]:
     return rings
 
 
-def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFParams, samples: int = 8,
+def line_of_sight(setpoint: NDArray, active: NDArray, reps: Repulsors, params: APFParams, samples: int = 8,
                   ring_points: int = 24) -> NDArray[np.float64]:
     """The APF setpoints (..., 3) kept to a clear line of sight: not the paper's method.
 
@@ -129,7 +142,7 @@ def line_of_sight(setpoint: NDArray, active: NDArray, reps: tuple, params: APFPa
     return out.reshape(lead + (3,))
 
 
-def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: tuple | None = None):
+def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: Repulsors | None = None):
     """``apf_residual``: the setpoint an action corrects (..., 3), relative to the quadrotor
     (``config.residual_base``: the APF + PD one, or it kept to a line of sight), and whether the
     correction acts (...) (``config.residual_gate``: where the AP search runs, or only where it

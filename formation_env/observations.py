@@ -95,11 +95,11 @@ class ObservationLayout:
 
     def bounds(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """Finite low and high bounds of the observation space (copies)."""
-        low, high = self._bounds
+        low, high = self.limits
         return low.copy(), high.copy()
 
     @functools.cached_property
-    def _bounds(self) -> NDArray[np.float32]:
+    def limits(self) -> NDArray[np.float32]:
         """Low and high (2, D), read-only."""
         r = self.sensing_radius
         own = np.array([50.0] * 3 + [20.0] * 3 + [10.0] * 3 + [np.pi] * 3 + [50.0] * 3 + [20.0])
@@ -117,33 +117,3 @@ class ObservationLayout:
         out = np.stack([low, high])
         out.flags.writeable = False
         return out
-
-
-def observe(
-    layout: ObservationLayout,
-    state: NDArray,
-    sensed: NDArray,
-    leader: NDArray,
-    offsets: NDArray,
-    altitude: float,
-    obstacles: NDArray,
-    obstacle_mask: NDArray,
-    quad_radius: float = 0.0,
-) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
-    """Observations (B, N, D) float32 and slot errors (B, N) in m.
-
-    ``state`` (B, N, 12); ``sensed`` (B, N): the agents that are observed (the others get zeros and
-    are not seen by anyone); ``leader`` (B, 4): each virtual leader's ``x, y, vx, vy``; ``offsets``
-    (N, 2): the slots' offsets, flown at ``altitude`` (m); ``obstacles`` (B, M, 3) with
-    ``obstacle_mask`` (B, M). Compiled in :func:`formation_env.kernels.assess`, which the core's
-    step also uses (with the collision tests and rewards in the same pass).
-    """
-    from formation_env import kernels
-
-    b, n, _ = state.shape
-    obs, err = kernels.sense(
-        np.ascontiguousarray(state).reshape(b * n, 12), np.ascontiguousarray(sensed).reshape(-1),
-        np.ascontiguousarray(leader, dtype=np.float64), np.ascontiguousarray(offsets[:, :2], dtype=np.float64),
-        np.ascontiguousarray(obstacles), np.ascontiguousarray(obstacle_mask), n, layout.num_neighbors,
-        layout.num_obstacles, np.array([altitude, layout.sensing_radius, quad_radius, 0.0, 0.0]), layout._bounds)
-    return obs.reshape(b, n, -1), err.reshape(b, n)

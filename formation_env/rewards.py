@@ -16,11 +16,34 @@ the episode early. An agent that is no longer in the episode gets zero for every
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
-from formation_env.config import RewardWeights
-
 TERMS = ("formation", "collision", "crash", "effort", "proximity")
+NUM_TERMS = len(TERMS)
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the named reward terms (the table above)."""
+
+    formation: float = 1.0  # per step, times exp(-slot error / formation_scale)
+    formation_scale: float = 1.0  # m
+    collision: float = 10.0  # once, on hitting an obstacle or another quadrotor
+    crash: float = 10.0  # once, on hitting the ground, flipping, or leaving the bounds
+    effort: float = 0.01  # per step, times the mean squared normalised action
+    proximity: float = 0.2  # per step, times max(0, 1 - clearance / safety_margin)
+    safety_margin: float = 0.5  # m
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"reward weight {f.name} must be a non-negative finite number, got {v!r}")
+        if self.formation_scale <= 0 or self.safety_margin <= 0:
+            raise ValueError("formation_scale and safety_margin must be positive")
 
 
 def weights_array(w: RewardWeights) -> np.ndarray:

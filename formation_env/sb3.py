@@ -36,7 +36,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
-from formation_env.config import make_config
+from formation_env.scenarios import make_config
 from formation_env.core import FormationCore
 from formation_env.render import core_frame
 from formation_env.vector import check_batch_actions

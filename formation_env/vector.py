@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
-from formation_env.config import make_config
+from formation_env.scenarios import make_config
 from formation_env.core import FormationCore, StepResult
 from formation_env.render import RenderMixin, core_frame
 
@@ -133,6 +133,7 @@ class FormationVectorEnv(VectorEnv):
         self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        seeds: list[int | None]
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):

@@ -6,7 +6,8 @@ from scipy.integrate import solve_ivp
 
 from formation_env import control as C
 from formation_env import dynamics as D
-from formation_env import kernels
+from formation_env import simulate as S
+from formation_env.kernels.records import Vehicle
 
 P, G, L = D.QuadParams(), C.Gains(), C.Limits()
 
@@ -17,8 +18,7 @@ def closed_loop(s0, setpoint, t_end, dt=0.02, gains=G, limits=L):
     sp = np.zeros((1, 7))
     sp[0, : len(setpoint)] = setpoint
     k = int(round(t_end / dt))
-    kernels.advance(s, sp, kernels.SETPOINT, kernels._UNIT, kernels._ZERO, np.ones(1, bool), 1, kernels._NO_OBSTACLES,
-                    kernels._NO_MASK, 0.0, P.as_array(), gains.as_array(), limits.as_array(P), dt, k)
+    S.fly_setpoints(s, sp, Vehicle(P.as_array(), gains.as_array(), limits.as_array(P)), dt, k)
     return s[0]
 
 
@@ -107,7 +107,7 @@ def test_closed_loop_matches_scipy():
 
 
 def test_step_responses_meet_the_documented_figures():
-    r = C.step_response_metrics()
+    r = S.step_response_metrics()
     assert 0.8 < r["z"]["rise_time"] < 1.2 and r["z"]["overshoot"] < 0.01 and r["z"]["settling_time"] < 2.0
     assert 0.9 < r["xy"]["rise_time"] < 1.6 and r["xy"]["overshoot"] < 0.01 and r["xy"]["settling_time"] < 3.0
 

@@ -5,6 +5,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from formation_env import dynamics as D
+from formation_env import kernels
+from formation_env import simulate as S
+from formation_env.kernels.records import RAW, Command, Vehicle, World
 from formation_env.config import FormationConfig
 
 P = D.QuadParams()
@@ -26,7 +29,7 @@ def test_hover_holds_exactly():
     s[:3] = (1.0, -2.0, 1.5)
     u = np.array([P.hover_thrust, 0.0, 0.0, 0.0])
     assert np.all(D.derivative(s, u, P) == 0.0)
-    out = D.step(s, u, P, dt=0.02, substeps=500)  # 10 s
+    out = S.step(s, u, P, dt=0.02, substeps=500)  # 10 s
     assert np.array_equal(out, s)
 
 
@@ -58,7 +61,7 @@ def test_step_agrees_with_solve_ivp_over_2_seconds_at_the_default_step():
         u = np.array([P.hover_thrust * rng.uniform(0.8, 1.3), *rng.normal(scale=0.01, size=3)])
         ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 2.0), s0, method="DOP853",
                         rtol=1e-12, atol=1e-12)
-        out = D.step(s0, u, P, dt=dt, substeps=int(round(2.0 / dt)))
+        out = S.step(s0, u, P, dt=dt, substeps=int(round(2.0 / dt)))
         assert np.max(np.abs(out[:3] - ref.y[:3, -1])) < 1e-6, trial
         assert np.max(np.abs(out - ref.y[:, -1])) < 1e-5, trial
 
@@ -86,7 +89,7 @@ def test_compiled_rk4_is_the_numpy_equations_bit_for_bit():
         k3 = D.derivative(s + 0.5 * h * k2, u, P)
         k4 = D.derivative(s + h * k3, u, P)
         s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    assert np.array_equal(D.step(s0, u, P, dt=h, substeps=3), s)
+    assert np.array_equal(S.step(s0, u, P, dt=h, substeps=3), s)
 
 
 def test_rk4_is_fourth_order():
@@ -94,8 +97,8 @@ def test_rk4_is_fourth_order():
     s0[9:12] = (1.0, -0.5, 0.3)
     u = np.array([P.hover_thrust * 1.1, 0.001, -0.002, 0.0005])
     ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 1.0), s0, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
-    e1 = np.abs(D.step(s0, u, P, dt=0.04, substeps=25) - ref).max()
-    e2 = np.abs(D.step(s0, u, P, dt=0.02, substeps=50) - ref).max()
+    e1 = np.abs(S.step(s0, u, P, dt=0.04, substeps=25) - ref).max()
+    e2 = np.abs(S.step(s0, u, P, dt=0.02, substeps=50) - ref).max()
     assert 10 < e1 / e2 < 24  # ~16 for fourth order
 
 
@@ -103,21 +106,19 @@ def test_batch_equals_loop_bit_for_bit():
     rng = np.random.default_rng(2)
     s = random_states(rng, 4 * 5 * 3).reshape(4, 5, 3, 12)
     u = (rng.normal(scale=0.05, size=(4, 5, 3, 4)) + [P.hover_thrust, 0, 0, 0])
-    batch = D.step(s, u, P, dt=0.02, substeps=7)
+    batch = S.step(s, u, P, dt=0.02, substeps=7)
     assert batch.shape == (4, 5, 3, 12)
     for idx in np.ndindex(4, 5, 3):
-        assert np.array_equal(batch[idx], D.step(s[idx], u[idx], P, dt=0.02, substeps=7))
+        assert np.array_equal(batch[idx], S.step(s[idx], u[idx], P, dt=0.02, substeps=7))
 
 
 def test_large_batch_threaded_equals_serial():
-    from formation_env import kernels
-
     rng = np.random.default_rng(3)
     n = kernels.PARALLEL_THRESHOLD * 2
     s = random_states(rng, n)
     u = rng.normal(scale=0.05, size=(n, 4)) + [P.hover_thrust, 0, 0, 0]
-    batch = D.step(s, u, P, dt=0.02, substeps=3)
-    small = np.concatenate([D.step(s[i : i + 10], u[i : i + 10], P, dt=0.02, substeps=3) for i in range(0, n, 10)])
+    batch = S.step(s, u, P, dt=0.02, substeps=3)
+    small = np.concatenate([S.step(s[i : i + 10], u[i : i + 10], P, dt=0.02, substeps=3) for i in range(0, n, 10)])
     assert np.array_equal(batch, small)
 
 
@@ -125,7 +126,7 @@ def test_inputs_broadcast_and_are_not_modified():
     s = np.zeros((3, 12))
     s[:, 2] = 1.0
     before = s.copy()
-    out = D.step(s, [P.hover_thrust, 0, 0, 0], P, dt=0.02)
+    out = S.step(s, [P.hover_thrust, 0, 0, 0], P, dt=0.02)
     assert out.shape == (3, 12) and np.array_equal(s, before)
 
 
@@ -138,30 +139,28 @@ def test_bad_shapes_raise(state, u, msg):
     with pytest.raises(ValueError, match=msg):
         D.derivative(state, u, P)
     with pytest.raises(ValueError, match=msg):
-        D.step(state, u, P)
+        S.step(state, u, P)
 
 
 def test_bad_step_and_params_raise():
     with pytest.raises(ValueError, match="dt must be"):
-        D.step(np.zeros(12), np.zeros(4), P, dt=0.0)
+        S.step(np.zeros(12), np.zeros(4), P, dt=0.0)
     with pytest.raises(ValueError, match="substeps"):
-        D.step(np.zeros(12), np.zeros(4), P, dt=0.01, substeps=0)
+        S.step(np.zeros(12), np.zeros(4), P, dt=0.01, substeps=0)
     with pytest.raises(ValueError, match="mass"):
         D.QuadParams(mass=-1.0)
 
 
 def test_advance_moves_only_the_live_agents_and_each_as_alone():
-    from formation_env import kernels
-
     rng = np.random.default_rng(7)
     n = 150  # three blocks, the last one partial
     s0 = random_states(rng, n)
     u = rng.normal(scale=0.05, size=(n, 4)) + [P.hover_thrust, 0, 0, 0]
     alive = rng.random(n) < 0.6
     s = s0.copy()
-    args = (kernels.RAW, kernels._UNIT, kernels._ZERO)
-    rest = (1, kernels._NO_OBSTACLES, kernels._NO_MASK, 0.0, P.as_array(), kernels._NO_GAINS, kernels._NO_LIMITS, 0.02, 5)
-    clear, low = kernels.advance(s, u, *args, alive, *rest)
+    world = World(1, np.zeros((1, 0, 3)), np.zeros((1, 0), bool), 0.0)
+    vehicle = Vehicle(P.as_array(), np.zeros(12), np.ones(5))
+    clear, low = kernels.advance(s, u, Command(RAW, np.ones(4), np.zeros(4)), alive, world, vehicle, 0.02, 5)
     assert np.array_equal(s[~alive], s0[~alive]) and np.all(np.isinf(low[~alive]))
-    assert np.array_equal(s[alive], D.step(s0[alive], u[alive], P, dt=0.02, substeps=5))
+    assert np.array_equal(s[alive], S.step(s0[alive], u[alive], P, dt=0.02, substeps=5))
     assert np.all(np.isfinite(low[alive])) and np.all(np.isinf(clear))  # no obstacles: no clearance

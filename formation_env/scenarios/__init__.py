@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from formation_env.config import FormationConfig, from_dict
 from formation_env.scenarios import paper, paths, suite
 from formation_env.scenarios.suite import EVAL_SEED_BASE, VALIDATION_SEED_BASE
 
@@ -43,3 +44,13 @@ def get_scenario(name: str) -> dict[str, Any]:
         return _REGISTRY[name]()
     except KeyError:
         raise ValueError(f"unknown scenario {name!r}; valid: {scenario_names()}") from None
+
+
+def make_config(scenario: str | None = None, **overrides: Any) -> FormationConfig:
+    """The named scenario's config (default ``"paper_obstacle"``) with ``overrides`` applied and
+    validated."""
+    name = "paper_obstacle" if scenario is None else scenario
+    base = dict(get_scenario(name))
+    base["scenario"] = name
+    base.update(overrides)
+    return from_dict(base)

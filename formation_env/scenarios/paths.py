@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+from formation_env.formation import Circle
+
 
 def circle() -> dict[str, Any]:
     """Three quadrotors in a triangle around a 4 m circle centred on (6, 0), for 40 s."""
-    from formation_env.formation import Circle
-
     return dict(num_agents=3, formation="triangle", leader_path=Circle(center=(6.0, 0.0), radius=4.0, speed=0.5),
                 start="slots", obstacles=(), episode_seconds=40.0)
 

@@ -12,6 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from formation_env.config import FormationConfig
+from formation_env.scenarios.paper import PAPER_OBSTACLES
+
 # Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below,
 # and model selection during training uses seeds from VALIDATION_SEED_BASE (below EVAL_SEED_BASE).
 EVAL_SEED_BASE = 10_000
@@ -73,8 +76,6 @@ class ObstacleField:
 
 def _clear_points(n: int, formation: str, spacing: float) -> tuple:
     """Start positions and destination slots of a straight-line flight from (0, 0) to (12, 0)."""
-    from formation_env.config import FormationConfig
-
     cfg = FormationConfig(num_agents=n, formation=formation, formation_spacing=spacing)
     dest = cfg.path.position(cfg.path.duration) + cfg.offsets()[:, :2]
     return tuple(map(tuple, np.concatenate([cfg.start_positions()[:, :2], dest]).tolist()))
@@ -199,8 +200,6 @@ class Mixture:
 def train_mix() -> dict[str, Any]:
     """For training: each episode one of the paper's layout, a forest, a dense forest, the wall,
     the U or the narrow gap (three quadrotors, the paper's flight)."""
-    from formation_env.scenarios.paper import PAPER_OBSTACLES
-
     m = Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP))
     return _base(obstacles=m, max_obstacles=m.max_count)
 
@@ -218,7 +217,5 @@ def train_woods() -> dict[str, Any]:
 
 
 def _traps_mixture(weights: tuple | None = None) -> Mixture:
-    from formation_env.scenarios.paper import PAPER_OBSTACLES
-
     return Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP,
                     TrapField("wall", width=(3.0, 6.0)), TrapField("u")), weights)

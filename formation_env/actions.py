@@ -1,0 +1,195 @@
+"""Action types: one object per way an agent acts, asked by the config, the core and the baselines.
+
+An action type owns its dimension, its default agent step, the kernel command mode with its
+scaling, any per-step cache it needs, and the inverse the baselines use (a position setpoint
+relative to the quadrotor -> the action that flies it). Actions are ``Box(-1, 1)`` and clipped.
+
+==================  ===  ==========  ==========================================================
+name                dim  agent step  action
+==================  ===  ==========  ==========================================================
+``position``        3    0.1 s       setpoint offset ``a * (pxy, pxy, pz)`` from the quadrotor
+                                     (``position_range``), flown by the PD cascade
+``thrust_torque``   4    0.02 s      ``u1 = (a0 + 1) u1_max / 2``, ``u2, u3 = a * max_torque_xy``,
+                                     ``u4 = a3 * max_torque_z``, held over the step
+``apf_residual``    3    0.1 s       a correction ``a * (rxy, rxy, rz)`` (``residual_range``) of the
+                                     APF + PD setpoint (``residual_base``), acting where the gate
+                                     opens (``residual_gate``)
+==================  ===  ==========  ==========================================================
+
+A new action type is one subclass of :class:`ActionType` registered in :data:`ACTION_TYPES`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formation_env import observations as O
+from formation_env.control import pd_control
+from formation_env.dynamics import ATT, RATES, STATE_DIM, VEL, Z
+from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
+from formation_env.kernels.records import POSITION, THRUST_TORQUE, Command
+from formation_env.observations import ObservationLayout
+
+
+class ActionType:
+    """How an agent's action becomes the command the compiled integrator flies.
+
+    ``config`` arguments are :class:`formation_env.config.FormationConfig` instances.
+    """
+
+    name: str = ""
+    dim: int = 0
+    default_ctrl_dt: float = 0.1  # s, the agent step when ctrl_dt is not given
+    observes_guidance: bool = False  # the observation ends with the guidance entries
+
+    def command(self, config: Any) -> Command:
+        """The kernel's command mode, scale and offset."""
+        raise NotImplementedError
+
+    def new_cache(self, num_envs: int, num_agents: int, layout: ObservationLayout) -> Any:
+        """What the action type keeps between steps of a batch (None: nothing)."""
+        return None
+
+    def observed(self, obs: NDArray[np.float32], cache: Any, envs: Any, config: Any) -> None:
+        """A new observation (len(envs), N, D) of environments ``envs`` was made: fill in the
+        entries the action type owns and update ``cache`` for them."""
+
+    def kernel_actions(self, actions: NDArray[np.float64], cache: Any, config: Any) -> NDArray[np.float64]:
+        """The checked actions (B, N, A) as the kernel's per-agent inputs (B N, A')."""
+        b, n = actions.shape[:2]
+        return np.ascontiguousarray(actions).reshape(b * n, -1)
+
+    def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
+        """The action (..., dim) that flies the position ``setpoint`` (..., 3), relative to the
+        quadrotor, from observations ``obs`` (..., D): the baselines' inverse."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"<action type {self.name!r}>"
+
+
+def _position_scale(config: Any) -> NDArray[np.float64]:
+    pxy, pz = config.position_range
+    return np.array([pxy, pxy, pz, 0.0])
+
+
+class PositionAction(ActionType):
+    name = "position"
+    dim = 3
+
+    def command(self, config: Any) -> Command:
+        return Command(POSITION, _position_scale(config), np.zeros(4))
+
+    def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
+        return np.clip(setpoint / _position_scale(config)[:3], -1.0, 1.0).astype(np.float32)
+
+
+class ThrustTorqueAction(ActionType):
+    name = "thrust_torque"
+    dim = 4
+    default_ctrl_dt = 0.02  # raw thrust and torques need a faster loop to stabilise the attitude
+
+    def command(self, config: Any) -> Command:
+        half = 0.5 * config.limits.max_thrust(config.quad)
+        lim = config.limits
+        return Command(THRUST_TORQUE, np.array([half, lim.max_torque_xy, lim.max_torque_xy, lim.max_torque_z]),
+                       np.array([half, 0.0, 0.0, 0.0]))
+
+    def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
+        """The PD cascade (evaluated once per agent step) on the observed state, the quadrotor at
+        the horizontal origin."""
+        state = np.zeros(obs.shape[:-1] + (STATE_DIM,))
+        state[..., Z] = obs[..., O.ALTITUDE]
+        state[..., VEL] = obs[..., O.VELOCITY]
+        state[..., ATT] = obs[..., O.ATTITUDE]
+        state[..., RATES] = obs[..., O.RATES]
+        target = np.array(setpoint, dtype=np.float64)
+        target[..., 2] += state[..., Z]
+        u = pd_control(state, target, config.gains, config.limits, config.quad)
+        lim = config.limits  # the inverse of command(): u1 = (a0 + 1) u1_max / 2, the torques a * max
+        a = np.stack([2.0 * u[..., 0] / lim.max_thrust(config.quad) - 1.0, u[..., 1] / lim.max_torque_xy,
+                      u[..., 2] / lim.max_torque_xy, u[..., 3] / lim.max_torque_z], axis=-1)
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+@dataclass
+class ResidualCache:
+    """What the APF search made of a batch's last observation (which shows the first two), for
+    the next step: the setpoint relative to the quadrotor (B, N, 3), whether the correction acts
+    (B, N), and the sensed repulsors (positions (B, N, R, 2), contact radii and presence (B, N, R))."""
+
+    base: NDArray[np.float64]
+    acts: NDArray[np.bool_]
+    repulsors: NDArray[np.float64]
+    radii: NDArray[np.float64]
+    present: NDArray[np.bool_]
+
+    def store(self, envs: Any, base: NDArray, acts: NDArray, reps: tuple) -> None:
+        for cached, new in zip((self.base, self.acts, self.repulsors, self.radii, self.present),
+                               (base, acts, *reps)):
+            cached[envs] = new
+
+
+def _residual_scale(config: Any) -> NDArray[np.float64]:
+    rxy, rz = config.residual_range
+    return np.array([rxy, rxy, rz])
+
+
+class APFResidualAction(ActionType):
+    """A learned correction of the APF + PD setpoint (``residual_base``: the paper's, or the same
+    kept to a line of sight), acting where the AP search runs (``residual_gate="search"``) or
+    only where its setpoint is not the slot target (``"diverted"``); elsewhere the setpoint is
+    the base's, so the formation's precision at its slots is the base's too."""
+
+    name = "apf_residual"
+    dim = 3
+    observes_guidance = True
+
+    def command(self, config: Any) -> Command:
+        return Command(POSITION, _position_scale(config), np.zeros(4))
+
+    def new_cache(self, num_envs: int, num_agents: int, layout: ObservationLayout) -> ResidualCache:
+        b, n, r = num_envs, num_agents, layout.num_neighbors + layout.num_obstacles
+        return ResidualCache(np.zeros((b, n, 3)), np.zeros((b, n), dtype=bool), np.zeros((b, n, r, 2)),
+                             np.zeros((b, n, r)), np.zeros((b, n, r), dtype=bool))
+
+    def observed(self, obs: NDArray[np.float32], cache: ResidualCache, envs: Any, config: Any) -> None:
+        """The base setpoint and the gate of each observation, written into its guidance entries
+        (agents not sensed, all-zero observations, get a zero setpoint and no correction)."""
+        layout = config.observation_layout
+        reps = repulsors(obs, layout, config.quad_radius)
+        base, acts = residual_guidance(obs, layout, config, reps)
+        g = layout.guidance_slice
+        low, high = layout.limits
+        obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
+        obs[..., g.start + 3] = acts
+        cache.store(envs, base, acts, reps)
+
+    def kernel_actions(self, actions: NDArray[np.float64], cache: ResidualCache, config: Any) -> NDArray[np.float64]:
+        """The base setpoint from the observation the agents just had, corrected where the gate
+        is open, and kept to the APF's own admissibility with ``residual_safety``."""
+        b, n = actions.shape[:2]
+        setpoint = cache.base + np.clip(actions, -1.0, 1.0) * _residual_scale(config) * cache.acts[..., None]
+        if config.residual_safety:
+            setpoint = safe_setpoint((cache.repulsors, cache.radii, cache.present), config.apf, setpoint, cache.base)
+        return (setpoint / _position_scale(config)[:3]).reshape(b * n, -1)
+
+    def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
+        base = residual_guidance(obs, config.observation_layout, config)[0]
+        return np.clip((setpoint - base) / _residual_scale(config), -1.0, 1.0).astype(np.float32)
+
+
+ACTION_TYPES: dict[str, ActionType] = {a.name: a for a in (PositionAction(), ThrustTorqueAction(),
+                                                            APFResidualAction())}
+
+
+def action_type(name: str) -> ActionType:
+    """The action type called ``name``; a ValueError lists the valid names."""
+    try:
+        return ACTION_TYPES[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown action_type {name!r}; valid: {list(ACTION_TYPES)}") from None

@@ -1,0 +1,97 @@
+"""What passes between the parts of the compiled step: named records and the constants that
+name their rows and bits.
+
+The records are namedtuples of arrays and scalars, which numba takes as arguments and reads by
+field name in compiled code; the row and bit constants are module globals, which numba folds in
+as compile-time constants.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+# ---------------------------------------------------------------- command modes
+# How an agent's action (n, A) becomes the command the integrator holds (see integrate.py).
+RAW = 0  # u1..u4 (N, N·m) as given
+THRUST_TORQUE = 1  # u = offset + clip(a, -1, 1) * scale
+POSITION = 2  # setpoint p0 + clip(a, -1, 1) * scale, flown by the PD cascade
+SETPOINT = 3  # the full setpoint [x, y, z, vx, vy, vz, psi], flown by the PD cascade
+
+# ------------------------------------------------------------- end-flag bits
+FLAG_OBSTACLE = 1  # hit an obstacle
+FLAG_AGENT = 2  # touched another quadrotor
+FLAG_CRASH = 4  # hit the ground or flipped
+FLAG_OUT_OF_BOUNDS = 8  # left the bounds
+FLAGS_COLLIDED = FLAG_OBSTACLE | FLAG_AGENT
+FLAGS_CRASHED = FLAG_CRASH | FLAG_OUT_OF_BOUNDS
+
+# ----------------------------------------------- rows of the per-agent outputs
+# AgentOutputs.real (8, n): float per agent
+REAL_SLOT_ERROR = 0  # m, inf if not sensed
+REAL_CLEARANCE = 1  # m, to the nearest obstacle or quadrotor surface
+REAL_REWARD = 2  # the sum of the terms
+REAL_TERMS = 3  # the first of the reward terms, in rewards.TERMS order
+REAL_ROWS = 8
+# AgentOutputs.events (5, n): bool per agent
+EVENT_TERMINATED = 0
+EVENT_OBSTACLE = 1
+EVENT_AGENT = 2
+EVENT_CRASH = 3
+EVENT_OUT_OF_BOUNDS = 4
+EVENT_ROWS = 5
+# EnvOutputs.flags (2, B): bool per environment
+ENV_TRUNCATED = 0
+ENV_DONE = 1
+ENV_ROWS = 2
+# Episode.acc (5, B): the episode accumulators per environment
+ACC_SQUARED_ERROR = 0  # sum of the squared slot errors of the agents still flying
+ACC_COUNT = 1  # how many agent-steps that sum holds
+ACC_PAIRS = 2  # touching pairs of quadrotors
+ACC_RETURN = 3  # sum over steps of the mean reward of the formation
+ACC_MIN_CLEARANCE = 4  # least obstacle clearance (m)
+ACC_ROWS = 5
+
+# ------------------------------------------------------------------ records
+Vehicle = namedtuple("Vehicle", "params gains limits")
+"""The airframe and its controller: ``params`` QuadParams.as_array (5,), ``gains`` Gains.as_array
+(12,), ``limits`` Limits.as_array (5,)."""
+
+Command = namedtuple("Command", "mode scale offset")
+"""How actions become commands: ``mode`` one of the modes above; ``scale``, ``offset`` (4,)."""
+
+World = namedtuple("World", "agents_per_env obstacles obstacle_mask quad_radius")
+"""Agent ``i`` lives in env ``i // agents_per_env``, whose cylinders are ``obstacles[env]`` (M, 3:
+x, y, radius) where ``obstacle_mask[env]``; ``quad_radius`` (m)."""
+
+Sensor = namedtuple("Sensor", "num_neighbors num_obstacles sensing_radius altitude low high")
+"""The observation: ``num_neighbors`` and ``num_obstacles`` slots, the ``sensing_radius`` (m), the
+slots' ``altitude`` (m), and the observation space's ``low`` and ``high`` (D,)."""
+
+Formation = namedtuple("Formation", "leader offsets")
+"""Where the slots are: ``leader`` (B, 4) the virtual leaders' ``x, y, vx, vy``; ``offsets`` (N, 2)."""
+
+Rules = namedtuple("Rules", "bounds weights dt tolerance max_steps goal_step")
+"""How a step is judged: ``bounds`` (3, 2) m; ``weights`` rewards.weights_array (7,); the agent
+step ``dt`` (s); the success ``tolerance`` (m); ``max_steps``; ``goal_step``, the first step at
+which the leader has arrived."""
+
+Episode = namedtuple("Episode", "alive flags last_error acc steps goal_time")
+"""The episode's bookkeeping, updated in place: per agent, ``alive`` (n,) bool, ``flags`` (n,)
+the OR of its end flags, ``last_error`` (n,) its last slot error (NaN once out); per environment,
+``acc`` (ACC_ROWS, B), ``steps`` (B,) the agent steps taken, ``goal_time`` (B,) s, inf until
+the formation holds its slots at the destination."""
+
+AgentOutputs = namedtuple("AgentOutputs", "obs real events")
+"""Per agent: ``obs`` (n, D) float32, ``real`` (REAL_ROWS, n), ``events`` (EVENT_ROWS, n)."""
+
+Nearest = namedtuple("Nearest", "neighbor_distance neighbor_index obstacle_distance obstacle_index")
+"""Scratch rows (n, max(k, 1)) for the k-nearest insertion of the neighbours and obstacles."""
+
+
+def nearest_scratch(n: int, num_neighbors: int, num_obstacles: int) -> Nearest:
+    """A :class:`Nearest` for ``n`` agents."""
+    kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
+    return Nearest(np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)),
+                   np.empty((n, ko), dtype=np.int64))

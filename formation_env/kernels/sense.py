@@ -1,0 +1,145 @@
+"""Sense: each agent's observation vector from the true state, and the neighbour scan that the
+contact tests share.
+
+The layout is :class:`formation_env.observations.ObservationLayout`'s (its table is in
+:mod:`formation_env.observations`): own entries, then the nearest neighbours within the sensing
+radius, then the obstacles whose surface is within it, nearest first, empty slots zero, every
+value clipped to the observation space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import prange
+
+from formation_env.dynamics import PHI, PHI_DOT, PSI, PSI_DOT, THETA, THETA_DOT, VX, VY, VZ, X, Y, Z
+from formation_env.kernels.compiling import inline, pick, serial_and_threaded
+from formation_env.observations import NEIGHBOR_DIM, OBSTACLE_DIM, OWN_DIM
+
+
+@inline
+def keep_nearest(best_d, best_j, k, d, j):
+    """Insert item ``j`` at distance ``d`` into the sorted k nearest (ties: the earlier item first)."""
+    if d >= best_d[k - 1]:
+        return
+    q = k - 1
+    while q > 0 and best_d[q - 1] > d:
+        best_d[q] = best_d[q - 1]
+        best_j[q] = best_j[q - 1]
+        q -= 1
+    best_d[q] = d
+    best_j[q] = j
+
+
+@inline
+def _clip(v, low, high, c):
+    return min(max(v, low[c]), high[c])
+
+
+@inline
+def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, nearest):
+    """Write agent ``i``'s observation (slot ``slot`` of env ``env``) into ``o`` (D,).
+
+    Returns ``(slot error (m), distance to the nearest sensed quadrotor's centre (m), how many
+    sensed quadrotors of higher index lie within contact distance)``: the neighbour scan is
+    shared with the contact tests.
+    """
+    low, high = sensor.low, sensor.high
+    k_nb, k_ob = sensor.num_neighbors, sensor.num_obstacles
+    first = i - slot
+    px, py, pz = state[i, X], state[i, Y], state[i, Z]
+    leader = formation.leader
+    ex = leader[env, 0] + formation.offsets[slot, 0] - px
+    ey = leader[env, 1] + formation.offsets[slot, 1] - py
+    ez = sensor.altitude - pz
+    err = np.sqrt(ex * ex + ey * ey + ez * ez)
+    own = (ex, ey, ez, state[i, VX], state[i, VY], state[i, VZ], leader[env, 2], leader[env, 3], 0.0,
+           state[i, PHI], state[i, THETA], state[i, PSI], state[i, PHI_DOT], state[i, THETA_DOT], state[i, PSI_DOT],
+           pz)
+    for c in range(OWN_DIM):
+        o[c] = _clip(own[c], low, high, c)
+    for c in range(OWN_DIM, o.shape[0]):
+        o[c] = 0.0
+    # Neighbours: the k_nb nearest sensed agents within range, by insertion (ties: lower index first).
+    contact = 2.0 * world.quad_radius
+    best_d = nearest.neighbor_distance[i]
+    best_j = nearest.neighbor_index[i]
+    best_d[:] = np.inf
+    best_j[:] = -1
+    closest = np.inf
+    touch = 0
+    for j in range(first, first + world.agents_per_env):
+        if j == i or not sensed[j]:
+            continue
+        dx = state[j, X] - px
+        dy = state[j, Y] - py
+        dz = state[j, Z] - pz
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if d < closest:
+            closest = d
+        if j > i and d < contact:
+            touch += 1
+        if k_nb > 0 and d <= sensor.sensing_radius:
+            keep_nearest(best_d, best_j, k_nb, d, j)
+    for q in range(k_nb):
+        j = best_j[q]
+        if j < 0:
+            break
+        c0 = OWN_DIM + NEIGHBOR_DIM * q
+        for c in range(3):
+            o[c0 + c] = _clip(state[j, X + c] - state[i, X + c], low, high, c0 + c)
+            o[c0 + 3 + c] = _clip(state[j, VX + c] - state[i, VX + c], low, high, c0 + 3 + c)
+        o[c0 + 6] = 1.0
+    # Obstacles whose surface is within range, nearest surface first.
+    if k_ob > 0:
+        obstacles, mask = world.obstacles, world.obstacle_mask
+        best_s = nearest.obstacle_distance[i]
+        best_o = nearest.obstacle_index[i]
+        best_s[:] = np.inf
+        best_o[:] = -1
+        for j in range(obstacles.shape[1]):
+            if not mask[env, j]:
+                continue
+            dx = obstacles[env, j, 0] - px
+            dy = obstacles[env, j, 1] - py
+            s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
+            if s <= sensor.sensing_radius:
+                keep_nearest(best_s, best_o, k_ob, s, j)
+        base_ob = OWN_DIM + NEIGHBOR_DIM * k_nb
+        for q in range(k_ob):
+            j = best_o[q]
+            if j < 0:
+                break
+            c0 = base_ob + OBSTACLE_DIM * q
+            o[c0] = _clip(obstacles[env, j, 0] - px, low, high, c0)
+            o[c0 + 1] = _clip(obstacles[env, j, 1] - py, low, high, c0 + 1)
+            o[c0 + 2] = _clip(obstacles[env, j, 2], low, high, c0 + 2)
+            o[c0 + 3] = 1.0
+    return err, closest, touch
+
+
+def _sense(state, sensed, formation, world, sensor, nearest, obs, slot_error):
+    """Observations ``obs`` (n, D) and slot errors ``slot_error`` (n,) of the agents ``sensed``
+    (n,); the others get zeros and an infinite error, and nobody sees them."""
+    n_env = state.shape[0] // world.agents_per_env
+    for env in prange(n_env):
+        first = env * world.agents_per_env
+        for i in range(first, first + world.agents_per_env):
+            if sensed[i]:
+                slot_error[i] = observe_agent(obs[i], i, env, i - first, state, sensed, formation, world, sensor,
+                                              nearest)[0]
+            else:
+                obs[i, :] = 0.0
+                slot_error[i] = np.inf
+
+
+_sense_serial, _sense_threaded = serial_and_threaded(_sense)
+
+
+def sense(state, sensed, formation, world, sensor, nearest):
+    """:func:`_sense` into new arrays: returns ``(obs (n, D) float32, slot_error (n,))``."""
+    n = state.shape[0]
+    obs = np.empty((n, sensor.low.shape[0]), dtype=np.float32)
+    slot_error = np.empty(n)
+    pick(_sense_serial, _sense_threaded, n)(state, sensed, formation, world, sensor, nearest, obs, slot_error)
+    return obs, slot_error
