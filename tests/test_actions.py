@@ -1,0 +1,95 @@
+"""Action types: one object each, asked by the config, the core and the baselines alike."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import formation_env
+from baselines import RandomPolicy, evaluate
+from baselines.apf_pd import APFPDPolicy
+from formation_env import actions as A
+from formation_env.core import FormationCore
+from formation_env.dynamics import POS
+from formation_env.kernels.records import POSITION, Command
+
+
+@pytest.mark.parametrize("name", list(A.ACTION_TYPES))
+def test_every_part_asks_the_action_type(name):
+    env = formation_env.parallel_env("forest", action_type=name)
+    action = A.action_type(name)
+    assert env.config.action is action
+    assert env.action_space("quad_0").shape == (action.dim,)
+    assert env.config.agent_dt == action.default_ctrl_dt
+    assert env.layout.guidance == action.observes_guidance
+    assert RandomPolicy(env).action_dim == APFPDPolicy(env).action_dim == action.dim
+
+
+def test_unknown_action_type_lists_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown action_type 'velocity'.*'position', 'thrust_torque', 'apf_residual'"):
+        A.action_type("velocity")
+    with pytest.raises(ValueError, match="unknown action_type"):
+        formation_env.make_config("paper_obstacle", action_type="velocity")
+
+
+def test_position_inverse_flies_the_setpoint():
+    cfg = formation_env.make_config("paper_open")
+    core = FormationCore(cfg, 1)
+    obs = core.reset(seeds=[0])
+    setpoint = np.array([[[0.5, -0.25, 0.1], [1.9, 0.0, -0.9], [-1.0, 1.0, 0.0]]])
+    a = cfg.action.from_setpoint(setpoint, obs, cfg)
+    cmd = cfg.action.command(cfg)
+    # The kernel's POSITION mode flies p0 + a * scale: the setpoint back, to float32 rounding.
+    np.testing.assert_allclose(a * cmd.scale[:3], setpoint, atol=1e-6)
+    assert cmd.mode == POSITION
+
+
+def test_residual_inverse_is_the_correction_of_the_base_setpoint():
+    cfg = formation_env.make_config("forest", action_type="apf_residual")
+    core = FormationCore(cfg, 4)
+    obs = core.reset(seeds=list(range(4)))
+    g = core.layout.guidance_slice
+    base = obs[..., g.start : g.start + 3].astype(np.float64)
+    target = base + np.array([0.3, -0.2, 0.1])
+    a = cfg.action.from_setpoint(target, obs, cfg)
+    rxy, rz = cfg.residual_range
+    np.testing.assert_allclose(a, np.broadcast_to(np.array([0.3 / rxy, -0.2 / rxy, 0.1 / rz]), a.shape), atol=1e-5)
+
+
+def test_random_and_apf_policies_evaluate_on_every_action_type():
+    # Policy.action_dim came from a string test that said 4 for apf_residual: random failed there.
+    for name in A.ACTION_TYPES:
+        res = evaluate.evaluate("random", "paper_obstacle", 2, seed=0, action_type=name)
+        assert res["summary"]["success"]["n"] == 2
+    res = evaluate.evaluate("apf", "paper_obstacle", 2, seed=0, action_type="apf_residual")
+    assert res["summary"]["success"]["mean"] == 1.0
+
+
+class AltitudeOnly(A.ActionType):
+    """A new action type in a few lines: a climb or descent of up to 1 m, x and y held."""
+
+    name = "altitude_only"
+    dim = 1
+
+    def command(self, config):
+        return Command(POSITION, np.array([0.0, 0.0, 1.0, 0.0]), np.zeros(4))
+
+    def kernel_actions(self, actions, cache, config):
+        b, n = actions.shape[:2]
+        full = np.zeros((b * n, 3))
+        full[:, 2] = actions.reshape(-1)
+        return full
+
+    def from_setpoint(self, setpoint, obs, config):
+        return np.clip(setpoint[..., 2:3], -1.0, 1.0).astype(np.float32)
+
+
+def test_a_new_action_type_is_one_object(monkeypatch):
+    monkeypatch.setitem(A.ACTION_TYPES, "altitude_only", AltitudeOnly())
+    env = formation_env.parallel_env("paper_open", action_type="altitude_only", episode_seconds=3.0)
+    parallel_api_test(env, num_cycles=20)
+    env.reset(seed=0)
+    start = env.core.state[0, :, POS].copy()
+    for _ in range(10):
+        env.step({a: np.array([1.0], dtype=np.float32) for a in env.agents})
+    moved = env.core.state[0, :, POS] - start
+    assert np.all(moved[:, 2] > 0.3) and np.all(np.abs(moved[:, :2]) < 0.05)
