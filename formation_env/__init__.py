@@ -9,6 +9,11 @@ Entry points:
 * ``gymnasium.make("formation_env/Formation-v0", ...)`` and ``gymnasium.make_vec(...)`` - the
   formation as one agent (registered on import; :mod:`formation_env.vector`).
 * :func:`formation_env.sb3.make_vec_env` - an SB3 VecEnv, one slot per (environment, agent).
+
+Bad inputs raise the errors of :mod:`formation_env.validation` (see ``docs/reliability.md``):
+:class:`ConfigError` (a ValueError; :class:`ConfigTypeError` also a TypeError), :class:`ActionError`,
+:class:`SeedError`, all :class:`InputError`; :class:`ResetNeeded` (a RuntimeError) for a step
+before ``reset`` or past the end of an episode.
 """
 
 from __future__ import annotations
@@ -18,13 +23,16 @@ from typing import Any
 from formation_env.config import FormationConfig, make_config
 from formation_env.env import FormationParallelEnv
 from formation_env.scenarios import scenario_names
+from formation_env.validation import (ActionError, ActionTypeError, ConfigError, ConfigTypeError, InputError,
+                                      ResetNeeded, SeedError, SeedTypeError)
 from formation_env.vector import register as _register_gymnasium
 
 _register_gymnasium()
 
 __version__ = "0.1.0"
-__all__ = ["FormationConfig", "FormationParallelEnv", "env", "make_config", "parallel_env", "raw_env",
-           "scenario_names"]
+__all__ = ["ActionError", "ActionTypeError", "ConfigError", "ConfigTypeError", "FormationConfig",
+           "FormationParallelEnv", "InputError", "ResetNeeded", "SeedError", "SeedTypeError", "env", "make_config",
+           "parallel_env", "raw_env", "scenario_names"]
 
 raw_env = FormationParallelEnv
 

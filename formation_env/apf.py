@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.validation import integer, non_negative, positive
+
 
 @dataclass(frozen=True)
 class APFParams:
@@ -59,14 +61,10 @@ class APFParams:
     margin: float = 0.1  # m, least surface clearance of an admissible AP
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"APFParams.margin must be non-negative and finite, got {self.margin!r}")
+        object.__setattr__(self, "margin", non_negative("APFParams.margin", self.margin))
         for name in ("a_obs", "mu_obs", "a_target", "mu_target", "step", "activation"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"APFParams.{name} must be positive and finite, got {v!r}")
-        if int(self.num_points) != self.num_points or self.num_points < 3:
-            raise ValueError(f"APFParams.num_points must be an integer >= 3, got {self.num_points!r}")
+            object.__setattr__(self, name, positive(f"APFParams.{name}", getattr(self, name)))
+        object.__setattr__(self, "num_points", integer("APFParams.num_points", self.num_points, 3, 3600))
 
 
 def clearance(points: ArrayLike, repulsors: ArrayLike, radii: ArrayLike, mask: ArrayLike) -> NDArray[np.float64]:

@@ -13,11 +13,13 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env import validation as V
 from formation_env.apf import APFParams
 from formation_env.control import Gains, Limits
 from formation_env.dynamics import QuadParams
-from formation_env.formation import LeaderPath, formation_offsets, make_path
+from formation_env.formation import FORMATIONS, LeaderPath, formation_offsets, make_path
 from formation_env.observations import ObservationLayout
+from formation_env.validation import ConfigError, ConfigTypeError
 from formation_env.world import Bounds
 
 ACTION_TYPES = ("position", "thrust_torque", "apf_residual")
@@ -47,12 +49,9 @@ class RewardWeights:
     safety_margin: float = 0.5  # m
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"reward weight {f.name} must be a non-negative finite number, got {v!r}")
-        if self.formation_scale <= 0 or self.safety_margin <= 0:
-            raise ValueError("formation_scale and safety_margin must be positive")
+        for f in dataclasses.fields(self):  # scales are lengths (> 0), the rest weights (>= 0)
+            check = V.positive if f.name in ("formation_scale", "safety_margin") else V.non_negative
+            object.__setattr__(self, f.name, check(f"RewardWeights.{f.name}", getattr(self, f.name)))
 
 
 @dataclass(frozen=True)
@@ -159,71 +158,188 @@ class FormationConfig:
         return len(self.static_obstacles())
 
     # --------------------------------------------------------------- validation
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> "FormationConfig":
-        """Raise ValueError naming the problem if the configuration cannot be flown."""
-        if int(self.num_agents) != self.num_agents or self.num_agents < 1:
-            raise ValueError(f"num_agents must be a positive integer, got {self.num_agents!r}")
-        if self.action_type not in ACTION_TYPES:
-            raise ValueError(f"unknown action_type {self.action_type!r}; valid: {list(ACTION_TYPES)}")
-        for name in ("sim_dt", "episode_seconds", "quad_radius", "sensing_radius", "altitude", "success_tolerance"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-        if self.start_noise < 0 or self.start_offset < 0:
-            raise ValueError("start_noise and start_offset must be non-negative")
-        dt = self.agent_dt
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"ctrl_dt must be a positive number of seconds, got {self.ctrl_dt!r}")
-        ratio = dt / self.sim_dt
-        if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
-            raise ValueError(f"ctrl_dt ({dt} s) must be a whole multiple of sim_dt ({self.sim_dt} s); "
-                             f"it is {ratio:.6g} times it")
-        if self.max_steps < 1:
-            raise ValueError(f"episode_seconds ({self.episode_seconds}) is shorter than one agent step ({dt} s)")
-        if self.neighbors_observed < 0 or self.neighbors_observed > self.num_agents - 1:
-            raise ValueError(f"num_neighbors must be in [0, {self.num_agents - 1}], got {self.num_neighbors!r}")
-        if int(self.num_obstacles_observed) != self.num_obstacles_observed or self.num_obstacles_observed < 0:
-            raise ValueError(f"num_obstacles_observed must be a non-negative integer, got {self.num_obstacles_observed!r}")
-        if self.residual_base not in RESIDUAL_BASES:
-            raise ValueError(f"unknown residual_base {self.residual_base!r}; valid: {RESIDUAL_BASES}")
-        if self.residual_gate not in RESIDUAL_GATES:
-            raise ValueError(f"unknown residual_gate {self.residual_gate!r}; valid: {RESIDUAL_GATES}")
-        for name in ("position_range", "residual_range"):
-            pr = tuple(getattr(self, name))
-            if len(pr) != 2 or not all(np.isfinite(v) and v > 0 for v in pr):
-                raise ValueError(f"{name} must be two positive numbers (xy, z) in m, got {pr!r}")
-        path = self.path  # raises on a bad path spec
-        offsets = self.offsets()  # raises on a bad formation
-        if self.num_agents > 1:
-            d = np.linalg.norm(offsets[:, None, :2] - offsets[None, :, :2], axis=-1) + np.eye(self.num_agents) * 1e9
-            if d.min() < 2 * self.quad_radius:
-                raise ValueError(f"formation slots are {d.min():.3f} m apart, closer than two quadrotor radii "
-                                 f"({2 * self.quad_radius} m)")
-        start = self.start_positions()
-        if not np.all(self.bounds.contains(start)):
-            raise ValueError(f"start positions {start.tolist()} lie outside the bounds {self.bounds}")
-        if self.altitude <= self.bounds.z[0] or self.altitude >= self.bounds.z[1]:
-            raise ValueError(f"altitude {self.altitude} m is outside the bounds' z range {self.bounds.z}")
-        if self.num_agents > 1:
-            ds = np.linalg.norm(start[:, None, :2] - start[None, :, :2], axis=-1) + np.eye(self.num_agents) * 1e9
-            if ds.min() < 2 * (self.quad_radius + self.start_noise):
-                raise ValueError(f"start positions are {ds.min():.3f} m apart: they may touch after the "
-                                 f"start_noise of {self.start_noise} m")
-        if not callable(self.obstacles):
-            obs = self.static_obstacles()
-            if not np.all(np.isfinite(obs)) or np.any(obs[:, 2] <= 0):
-                raise ValueError("obstacles must be finite (x, y, radius) triples with radius > 0")
-            if len(obs):
-                clear = np.linalg.norm(start[:, None, :2] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
-                bad = np.argwhere(clear < self.quad_radius + self.start_noise)
-                if len(bad):
-                    i, j = bad[0]
-                    raise ValueError(f"obstacle {j} {tuple(obs[j])} overlaps the start position of quad_{i} "
-                                     f"{tuple(start[i, :2])} (with quad_radius and start_noise)")
-        else:
-            _ = self.obstacle_capacity
-        _ = path
+        """Check every field and their consistency (done at construction); raise ConfigError
+        (a ValueError; ConfigTypeError, also a TypeError, for a wrong type) naming the field, its
+        value and what is valid. Numpy scalars are normalised to Python numbers."""
+        _check_fields(self)
+        _check_consistency(self)
         return self
+
+
+_NESTED = (("reward", RewardWeights), ("bounds", Bounds), ("quad", QuadParams), ("gains", Gains),
+           ("limits", Limits), ("apf", APFParams))
+
+
+def _nested(key: str, cls: type, value: Any) -> Any:
+    """A nested settings object from itself or a mapping of its fields; errors name ``key``."""
+    if isinstance(value, cls):
+        return value
+    names = [f.name for f in dataclasses.fields(cls)]
+    if not isinstance(value, Mapping):
+        raise ConfigTypeError(f"{key} must be a {cls.__name__} or a mapping of its fields {names}, got {value!r}")
+    bad = sorted(set(value) - set(names), key=str)
+    if bad:
+        raise ConfigTypeError(f"unknown {key} key(s) {bad}; valid: {names}")
+    try:
+        return cls(**value)
+    except ConfigError as e:
+        raise type(e)(f"{key}: {e}") from None
+
+
+def _check_fields(c: FormationConfig) -> None:
+    """Each field on its own: type, range, finiteness, shape (normalised in place)."""
+    def put(name: str, value: Any) -> None:
+        object.__setattr__(c, name, value)
+
+    if not isinstance(c.scenario, str):
+        raise ConfigTypeError(f"scenario must be a str (a name), got {c.scenario!r}")
+    put("num_agents", V.integer("num_agents", c.num_agents, 1, V.MAX_AGENTS,
+                                what=f"a positive integer (at most {V.MAX_AGENTS})"))
+    n = c.num_agents
+    for name in ("formation_spacing", "quad_radius", "sensing_radius", "altitude", "success_tolerance"):
+        put(name, V.positive(name, getattr(c, name)))
+    for name in ("start_offset", "start_noise"):
+        put(name, V.non_negative(name, getattr(c, name)))
+    put("sim_dt", V.positive("sim_dt", c.sim_dt, V.MAX_SIM_DT))
+    put("episode_seconds", V.positive("episode_seconds", c.episode_seconds))
+    if c.ctrl_dt is not None:
+        put("ctrl_dt", V.positive("ctrl_dt", c.ctrl_dt))
+    if c.leader_speed is not None:
+        put("leader_speed", V.positive("leader_speed", c.leader_speed))
+    if c.num_neighbors is not None:
+        put("num_neighbors", V.integer("num_neighbors", c.num_neighbors, 0, n - 1,
+                                       what=f"in [0, {n - 1}] (an integer or None)"))
+    put("num_obstacles_observed", V.integer("num_obstacles_observed", c.num_obstacles_observed, 0, V.MAX_OBSERVED))
+    if c.max_obstacles is not None:
+        put("max_obstacles", V.integer("max_obstacles", c.max_obstacles, 0, V.MAX_OBSTACLES))
+    V.choice("action_type", c.action_type, list(ACTION_TYPES))
+    V.choice("residual_base", c.residual_base, RESIDUAL_BASES)
+    V.choice("residual_gate", c.residual_gate, RESIDUAL_GATES)
+    put("residual_safety", V.flag("residual_safety", c.residual_safety))
+    for name in ("position_range", "residual_range"):
+        put(name, V.pair(name, getattr(c, name), 0.0, low_open=True,
+                         what="two positive finite numbers (xy, z) in m"))
+    for name in ("formation", "start"):
+        v = getattr(c, name)
+        if not isinstance(v, str):
+            xy = V.real_array(name, v, 2, n, what=f"a name or a finite ({n}, 2) array of (x, y) in m")
+            put(name, tuple(map(tuple, xy.tolist())))
+    if isinstance(c.start, str):
+        V.choice("start", c.start, ["line", "slots"])
+    if isinstance(c.formation, str):
+        V.choice("formation", c.formation, list(FORMATIONS))
+    if not callable(c.obstacles):
+        obs = V.real_array("obstacles", c.obstacles, 3, what="an (M, 3) array of (x, y, radius) rows in m, "
+                           "or a callable rng -> (M, 3)")
+        if len(obs) > V.MAX_OBSTACLES:
+            raise ConfigError(f"obstacles: {len(obs)} cylinders, more than {V.MAX_OBSTACLES}")
+        if np.any(obs[:, 2] <= 0):
+            j = int(np.flatnonzero(obs[:, 2] <= 0)[0])
+            raise ConfigError(f"obstacles[{j}] = {tuple(obs[j].tolist())} has a radius <= 0; valid: radius > 0")
+        put("obstacles", tuple(map(tuple, obs.tolist())))
+    elif c.max_obstacles is None:
+        raise ConfigError("a callable obstacles= needs max_obstacles= (the padding of the obstacle arrays), got None")
+    if not isinstance(c.leader_path, (str, LeaderPath)):
+        wp = V.real_array("leader_path", c.leader_path, 2, what="a preset name, a LeaderPath or (x, y) waypoints")
+        put("leader_path", tuple(map(tuple, wp.tolist())))
+    for key, cls in _NESTED:
+        put(key, _nested(key, cls, getattr(c, key)))
+
+
+def _check_consistency(c: FormationConfig) -> None:
+    """The fields together: timing, sizes, the path, the formation, starts, obstacles, the dynamics."""
+    n = c.num_agents
+    dt = c.agent_dt
+    ratio = dt / c.sim_dt
+    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
+        raise ConfigError(f"ctrl_dt ({dt} s) must be a whole multiple of sim_dt ({c.sim_dt} s); "
+                          f"it is {ratio:.6g} times it")
+    if c.substeps > V.MAX_SUBSTEPS:
+        raise ConfigError(f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most "
+                          f"{V.MAX_SUBSTEPS}")
+    if c.max_steps < 1:
+        raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step ({dt} s)")
+    if c.max_steps > V.MAX_EPISODE_STEPS:
+        raise ConfigError(f"episode_seconds={c.episode_seconds:g} makes {c.max_steps} agent steps of {dt:g} s per "
+                          f"episode; valid: at most {V.MAX_EPISODE_STEPS} (the episode's tables must fit in memory)")
+    try:
+        path = c.path
+        offsets = c.offsets()
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"leader_path / formation: {e}") from None
+    _check_path(c, path)
+    if n > 1:
+        d = np.linalg.norm(offsets[:, None, :2] - offsets[None, :, :2], axis=-1) + np.eye(n) * 1e9
+        if d.min() < 2 * c.quad_radius:
+            raise ConfigError(f"formation slots are {d.min():.3f} m apart, closer than two quadrotor radii "
+                              f"({2 * c.quad_radius} m)")
+    start = c.start_positions()
+    if c.altitude <= c.bounds.z[0] or c.altitude >= c.bounds.z[1]:
+        raise ConfigError(f"altitude {c.altitude} m is outside the bounds' z range {c.bounds.z}")
+    corners = start[:, None, :] + np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * c.start_noise
+    if not np.all(c.bounds.contains(corners)):
+        i = int(np.flatnonzero(~np.all(c.bounds.contains(corners), axis=1))[0])
+        raise ConfigError(f"start position of quad_{i} {tuple(start[i].tolist())} with start_noise={c.start_noise} m "
+                          f"is not inside the bounds {c.bounds}; valid: start positions within the bounds by at "
+                          f"least start_noise in x and y")
+    if n > 1:
+        ds = np.linalg.norm(start[:, None, :2] - start[None, :, :2], axis=-1) + np.eye(n) * 1e9
+        if ds.min() < 2 * (c.quad_radius + c.start_noise):
+            raise ConfigError(f"start positions are {ds.min():.3f} m apart: they may touch after the "
+                              f"start_noise of {c.start_noise} m")
+    if not callable(c.obstacles):
+        _check_static_obstacles(c, start, destination_slots(c))
+    V.check_dynamics(c.quad.mass, (c.quad.ixx, c.quad.iyy, c.quad.izz), c.quad.g, dataclasses.asdict(c.gains),
+                     c.limits.max_torque_xy, c.limits.max_torque_z, c.sim_dt)
+
+
+def _check_path(c: FormationConfig, path: LeaderPath) -> None:
+    """The leader's position and velocity are finite (2,) vectors over the episode."""
+    t = np.array([0.0, c.max_steps * c.agent_dt])
+    try:
+        pos, vel = path.sample(t)
+    except Exception as e:  # a user's LeaderPath object
+        raise ConfigError(f"leader_path {c.leader_path!r} cannot be sampled: {type(e).__name__}: {e}") from None
+    pos, vel = np.asarray(pos), np.asarray(vel)
+    if pos.shape != (2, 2) or vel.shape != (2, 2) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        raise ConfigError(f"leader_path {c.leader_path!r} must give finite (x, y) positions and velocities, got "
+                          f"{pos.tolist()} and {vel.tolist()} at t = {t.tolist()} s")
+    if np.abs(pos).max() > V.MAX_MAGNITUDE or np.abs(vel).max() > V.MAX_MAGNITUDE:
+        raise ConfigError(f"leader_path {c.leader_path!r} leaves +-{V.MAX_MAGNITUDE:g} m or m/s")
+
+
+def destination_slots(c: FormationConfig) -> NDArray[np.float64] | None:
+    """Slot positions (N, 2) where the leader stops (None for a path that never ends)."""
+    d = c.path.duration
+    if not np.isfinite(d):
+        return None
+    return c.path.position(d) + c.offsets()[:, :2]
+
+
+def _check_static_obstacles(c: FormationConfig, start: NDArray, dest: NDArray | None) -> None:
+    obs = c.static_obstacles()
+    if not len(obs):
+        return
+    clear = np.linalg.norm(start[:, None, :2] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
+    bad = np.argwhere(clear < c.quad_radius + c.start_noise)
+    if len(bad):
+        i, j = bad[0]
+        raise ConfigError(f"obstacle {j} {tuple(obs[j])} overlaps the start position of quad_{i} "
+                          f"{tuple(start[i, :2])} (with quad_radius and start_noise)")
+    if dest is not None:
+        clear = np.linalg.norm(dest[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
+        bad = np.argwhere(clear < c.quad_radius)
+        if len(bad):
+            i, j = bad[0]
+            raise ConfigError(f"obstacle {j} {tuple(obs[j])} covers the destination slot of quad_{i} "
+                              f"{tuple(np.round(dest[i], 6).tolist())} (the slot where the leader stops); valid: "
+                              f"surfaces at least quad_radius={c.quad_radius} m from every destination slot")
 
 
 def _fields() -> list[str]:
@@ -235,27 +351,12 @@ def from_dict(values: Mapping[str, Any]) -> FormationConfig:
     valid = _fields()
     unknown = sorted(set(values) - set(valid))
     if unknown:
-        raise TypeError(f"unknown config key(s) {unknown}; valid keys: {sorted(valid)}")
+        raise ConfigTypeError(f"unknown config key(s) {unknown}; valid keys: {sorted(valid)}")
     v = dict(values)
-    for key, cls in (("reward", RewardWeights), ("bounds", Bounds), ("quad", QuadParams),
-                     ("gains", Gains), ("limits", Limits), ("apf", APFParams)):
+    for key, cls in _NESTED:
         if isinstance(v.get(key), Mapping):
-            sub = dict(v[key])
-            names = [f.name for f in dataclasses.fields(cls)]
-            bad = sorted(set(sub) - set(names))
-            if bad:
-                raise TypeError(f"unknown {key} key(s) {bad}; valid: {names}")
-            v[key] = cls(**sub)
-    for key in ("obstacles",):
-        if key in v and not callable(v[key]):
-            v[key] = tuple(tuple(float(c) for c in row) for row in np.asarray(v[key], dtype=np.float64).reshape(-1, 3))
-    for key in ("formation", "start"):
-        if key in v and not isinstance(v[key], str):
-            v[key] = tuple(map(tuple, np.asarray(v[key], dtype=np.float64).tolist()))
-    for key in ("position_range", "residual_range"):
-        if key in v:
-            v[key] = tuple(float(x) for x in v[key])
-    return FormationConfig(**v).validate()
+            v[key] = _nested(key, cls, v[key])
+    return FormationConfig(**v)
 
 
 def to_dict(cfg: FormationConfig) -> dict[str, Any]:

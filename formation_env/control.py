@@ -36,12 +36,13 @@ Choices the paper leaves open (all in :class:`Gains` and :class:`Limits`):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from formation_env.dynamics import STATE_DIM, QuadParams, sincos
+from formation_env.validation import MAX_THRUST_TO_WEIGHT, ConfigError, non_negative, positive
 
 # Order of the compiled gain and limit vectors.
 GAIN_NAMES = (
@@ -93,9 +94,7 @@ class Gains:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"Gains.{f.name} must be a non-negative finite number, got {v!r}")
+            object.__setattr__(self, f.name, non_negative(f"Gains.{f.name}", getattr(self, f.name)))
 
     def as_array(self) -> NDArray[np.float64]:
         return np.array([getattr(self, n) for n in GAIN_NAMES], dtype=np.float64)
@@ -112,16 +111,15 @@ class Limits:
     min_tilt_cos: float = 0.5  # floor of c(phi)c(theta) in eq. 7's tilt compensation
 
     def __post_init__(self) -> None:
-        d = asdict(self)
-        for k, v in d.items():
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"Limits.{k} must be a positive finite number, got {v!r}")
+        for f in fields(self):
+            object.__setattr__(self, f.name, positive(f"Limits.{f.name}", getattr(self, f.name)))
         if not self.max_tilt < np.pi / 2:
-            raise ValueError(f"Limits.max_tilt must be below pi/2 rad, got {self.max_tilt}")
-        if self.thrust_to_weight <= 1.0:
-            raise ValueError(f"Limits.thrust_to_weight must exceed 1 to hover, got {self.thrust_to_weight}")
+            raise ConfigError(f"Limits.max_tilt must be below pi/2 rad, got {self.max_tilt}")
+        if not 1.0 < self.thrust_to_weight <= MAX_THRUST_TO_WEIGHT:
+            raise ConfigError(f"Limits.thrust_to_weight must exceed 1 to hover and be at most {MAX_THRUST_TO_WEIGHT:g}, "
+                              f"got {self.thrust_to_weight}")
         if self.min_tilt_cos > 1.0:
-            raise ValueError(f"Limits.min_tilt_cos must be in (0, 1], got {self.min_tilt_cos}")
+            raise ConfigError(f"Limits.min_tilt_cos must be in (0, 1], got {self.min_tilt_cos}")
 
     def max_thrust(self, params: QuadParams) -> float:
         return self.thrust_to_weight * params.hover_thrust

@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env import kernels
-from formation_env.config import FormationConfig
+from formation_env import validation as V
+from formation_env.config import FormationConfig, destination_slots
 from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
 from formation_env.observations import observe
 from formation_env.rewards import TERMS, weights_array
@@ -56,8 +57,7 @@ class FormationCore:
     """``num_envs`` formation environments stepped together."""
 
     def __init__(self, config: FormationConfig, num_envs: int = 1):
-        if int(num_envs) != num_envs or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        num_envs = V.integer("num_envs", num_envs, 1, V.MAX_ENV_AGENTS // config.num_agents)
         self.config = config.validate()
         c = self.config
         self.num_envs = b = int(num_envs)
@@ -66,6 +66,7 @@ class FormationCore:
         self.offsets = c.offsets()
         self._offsets_xy = np.ascontiguousarray(self.offsets[:, :2])
         self.start = c.start_positions()
+        self._destinations = destination_slots(c)
         self.layout = c.observation_layout
         self.action_dim = 4 if c.action_type == "thrust_torque" else 3
         self.dt = c.agent_dt
@@ -158,6 +159,7 @@ class FormationCore:
                 raise ValueError(f"expected {b} seeds (or {len(idx)}, one per reset env), got {len(seeds)}")
             if len(seeds) == b and len(idx) != b:
                 seeds = [seeds[i] for i in idx]
+            seeds = [V.seed(s, f"seeds[{k}]") for k, s in enumerate(seeds)]
         c = self.config
         n = self.num_agents
         noise = np.empty((len(idx), n, 2))
@@ -167,11 +169,10 @@ class FormationCore:
                 self.rngs[e] = np.random.default_rng(seed)
             rng = self.rngs[e]
             noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
-            if callable(c.obstacles):
-                gen = np.asarray(c.obstacles(rng), dtype=np.float64).reshape(-1, 3)
-                if len(gen) > self.obstacles.shape[1]:
-                    raise ValueError(f"the obstacle generator made {len(gen)} obstacles, more than max_obstacles="
-                                     f"{self.obstacles.shape[1]}")
+            if callable(c.obstacles):  # every generated layout checked, on the starts it flies from
+                gen = V.check_layout(c.obstacles(rng), self.obstacles.shape[1], self.start[:, :2] + noise[k],
+                                     self._destinations, c.quad_radius,
+                                     f"scenario {c.scenario!r} (environment {e}, seed {seed!r})")
                 self.obstacles[e] = 0.0
                 self.obstacles[e, : len(gen)] = gen
                 self.obstacle_mask[e] = False
@@ -237,9 +238,8 @@ class FormationCore:
         """Advance every environment by one agent step. ``actions`` (B, N, A), clipped to [-1, 1]."""
         c = self.config
         b, n = self.num_envs, self.num_agents
-        actions = np.asarray(actions, dtype=np.float64)
-        if actions.shape != (b, n, self.action_dim):
-            raise ValueError(f"actions must have shape {(b, n, self.action_dim)}, got {actions.shape}")
+        # Reset first, within the episode, actions real, of this shape and finite (names env and agent).
+        actions = V.step_actions(actions, (b, n, self.action_dim), self.rngs, self.steps, self.max_steps)
         if c.action_type == "apf_residual":
             # The paper's APF + PD setpoint from the observation the agents just had (its guidance
             # entries), corrected. The correction acts where the AP search runs (a repulsor near);

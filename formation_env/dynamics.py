@@ -25,6 +25,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.validation import ConfigError, positive
+
 STATE_DIM = 4 * 3
 INPUT_DIM = 4
 
@@ -50,9 +52,12 @@ class QuadParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"QuadParams.{f.name} must be a positive finite number, got {v!r}")
+            object.__setattr__(self, f.name, positive(f"QuadParams.{f.name}", getattr(self, f.name)))
+        # Principal moments of any rigid body obey the triangle inequality (equality: a flat body).
+        i = sorted((self.ixx, self.iyy, self.izz))
+        if i[0] + i[1] < i[2] * (1 - 1e-9):
+            raise ConfigError(f"QuadParams inertias ixx={self.ixx:g}, iyy={self.iyy:g}, izz={self.izz:g} kg m^2 are "
+                              "not those of a rigid body; valid: each at most the sum of the other two")
 
     @property
     def hover_thrust(self) -> float:

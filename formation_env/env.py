@@ -10,6 +10,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from formation_env import validation as V
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
 from formation_env.render import RenderMixin
@@ -25,15 +26,9 @@ _INFO_KEYS = ("reward_terms",) + _AGENT_INFO
 
 
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
-    """One agent's action as a float array of shape (dim,); raises on a wrong shape (the caller
-    checks for NaN and inf, once for all agents)."""
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"action for {agent} must be a numeric array of shape ({dim},), got {action!r}") from None
-    if a.shape != (dim,):
-        raise ValueError(f"action for {agent} must have shape ({dim},), got {a.shape}")
-    return a
+    """One agent's action as a float array of shape (dim,); raises ActionTypeError unless real
+    numbers, ActionError on a wrong shape (the caller checks for NaN and inf, once for all agents)."""
+    return V.action_array(action, (dim,), f"action for {agent}")
 
 
 class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], NDArray[np.float32]]):
@@ -177,8 +172,9 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
 
     # ------------------------------------------------------------------- reset
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start an episode. ``seed`` seeds the start perturbation; ``options`` is not used."""
-        obs = self.core.reset(seeds=[seed])[0]
+        """Start an episode. ``seed`` (None or a non-negative integer) seeds the start perturbation
+        and any generated layout; ``options`` is not used."""
+        obs = self.core.reset(seeds=[V.seed(seed)])[0]
         self.agents = self.possible_agents[:]
         self._trail = [self.core.state[0, :, 0:3].copy()]
         if self.render_mode == "human":
@@ -189,7 +185,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     # -------------------------------------------------------------------- step
     def step(self, actions: dict[str, Any]):
         if not self.agents:
-            raise RuntimeError("the episode is over (no agent left): call reset() before step()")
+            raise V.ResetNeeded("no agent is flying (before the first reset, or the episode is over): "
+                                "call reset() before step()")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         for a in actions:
@@ -204,7 +201,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         if not np.isfinite(batch).all():  # name the agent
             for a in self.agents:
                 if not np.isfinite(batch[0, self._index[a]]).all():
-                    raise ValueError(f"action for {a} contains NaN or infinite values: {batch[0, self._index[a]].tolist()}")
+                    raise V.ActionError(f"action for {a} contains NaN or infinite values: "
+                                        f"{batch[0, self._index[a]].tolist()}", 0, self._index[a])
         r = self.core.step(batch)
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}

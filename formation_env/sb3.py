@@ -36,6 +36,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
+from formation_env import validation as V
 from formation_env.config import make_config
 from formation_env.core import FormationCore
 from formation_env.render import core_frame
@@ -177,6 +178,7 @@ class FormationVecEnv(VecEnv):
     # -------------------------------------------------------------- seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seeds for the next reset: environment ``b`` gets ``seed + b`` (all its slots report it)."""
+        seed = V.seed(seed)
         if seed is None:
             seed = int(np.random.default_rng().integers(0, 2**31 - 1))
         self._seeds = [seed + k // self.agents_per_env for k in range(self.num_envs)]

@@ -25,6 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
+from formation_env import validation as V
 from formation_env.config import make_config
 from formation_env.core import FormationCore, StepResult
 from formation_env.render import RenderMixin, core_frame
@@ -33,14 +34,10 @@ ENV_ID = "formation_env/Formation-v0"
 
 
 def check_batch_actions(actions: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    """Actions as a float array of ``shape``; raises on a wrong shape or NaN/inf (clipping is the core's)."""
-    a = np.asarray(actions, dtype=np.float64)
-    if a.shape != shape:
-        raise ValueError(f"actions must have shape {shape}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[:3].tolist()
-        raise ValueError(f"actions contain NaN or infinite values (first at index {bad})")
-    return a
+    """Actions as a float array of ``shape``: raises ActionTypeError unless real numbers,
+    ActionError on a wrong shape (the core's step names the environment and agent of a NaN or
+    inf; clipping is the core's)."""
+    return V.action_array(actions, shape)
 
 
 class _Joint:
@@ -91,6 +88,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         self._done = True
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = V.seed(seed)  # np.integer too, as the vector env takes it
         super().reset(seed=seed)
         obs = self.core.reset(seeds=[seed])[0].reshape(-1)
         self._done = False
@@ -101,7 +99,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
 
     def step(self, action):
         if self._done:
-            raise RuntimeError("the episode is over: call reset() before step()")
+            raise V.ResetNeeded("step() before reset() or after the episode ended: call reset() first")
         r, obs, reward, terminated, truncated = self._joint.step(np.asarray(action)[None])
         info: dict[str, Any] = {"reward_terms": self._joint.terms(r, 0),
                                 "slot_error": r.slot_error[0].copy(), "clearance": r.clearance[0].copy()}
@@ -136,11 +134,14 @@ class FormationVectorEnv(VectorEnv):
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
+            seeds = [V.seed(seed) + i for i in range(self.num_envs)]
         else:
-            seeds = list(seed)
+            if isinstance(seed, (str, bytes)) or not isinstance(seed, (list, tuple, np.ndarray)):
+                raise V.SeedTypeError(f"seed must be None, a non-negative integer or a list of {self.num_envs} "
+                                      f"of them, got {seed!r}")
+            seeds = [V.seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
-                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+                raise V.SeedError(f"expected {self.num_envs} seeds, got {len(seeds)}")
         if seed is not None:
             self._np_random, _ = gymnasium.utils.seeding.np_random(seeds[0])
         obs = self.core.reset(seeds=seeds)

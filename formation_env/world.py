@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from formation_env.validation import MAX_MAGNITUDE, pair
+
 
 @dataclass(frozen=True)
 class Bounds:
@@ -26,10 +28,9 @@ class Bounds:
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "z"):
-            lo, hi = (float(v) for v in getattr(self, name))
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise ValueError(f"Bounds.{name} must be a finite (low, high) pair with low < high, got {(lo, hi)}")
-            object.__setattr__(self, name, (lo, hi))
+            lo_hi = pair(f"Bounds.{name}", getattr(self, name), -MAX_MAGNITUDE, ordered=True,
+                         what="a finite (low, high) pair with low < high")
+            object.__setattr__(self, name, lo_hi)
 
     def as_array(self) -> NDArray[np.float64]:
         """``[[x_lo, x_hi], [y_lo, y_hi], [z_lo, z_hi]]``."""

@@ -10,6 +10,7 @@ from typing import Any, Callable
 
 from formation_env.scenarios import paper, paths, suite
 from formation_env.scenarios.suite import EVAL_SEED_BASE, VALIDATION_SEED_BASE
+from formation_env.validation import ConfigError
 
 _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_open": paper.paper_open,
@@ -42,4 +43,4 @@ def get_scenario(name: str) -> dict[str, Any]:
     try:
         return _REGISTRY[name]()
     except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; valid: {scenario_names()}") from None
+        raise ConfigError(f"unknown scenario {name!r}; valid: {scenario_names()}") from None
