@@ -16,6 +16,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from baselines import cli
+from formation_env import validation as V
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import METRICS, FormationCore
 
@@ -54,7 +56,12 @@ def run_episodes(
         traj = {"positions": [core.state[..., 0:3].copy()], "slots": [core.slots()[0]], "alive": [core.alive.copy()],
                 "time": [core.time().copy()]} if record else None
         for _ in range(core.max_steps):
-            r = core.step(policy.act(obs))
+            try:
+                r = core.step(policy.act(obs))
+            except V.ActionError as err:  # name the policy and the episode's seed
+                where = f" (seed {chunk[err.env_index]})" if err.env_index is not None else ""
+                raise V.ActionError(f"policy {getattr(policy, 'name', type(policy).__name__)!r}{where}: {err}",
+                                    err.env_index, err.agent) from None
             obs = r.obs
             if record:
                 traj["positions"].append(core.state[..., 0:3].copy())
@@ -163,6 +170,10 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
     """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``."""
     from baselines.common import make_policy
 
+    episodes = V.integer("episodes", episodes, 1)
+    seed = V.seed(seed)
+    if seed is None:
+        raise V.SeedTypeError("seed must be a non-negative integer (the first episode's), got None")
     if policy_name.endswith(".zip"):  # a saved model brings the settings its spaces depend on
         from baselines.sb3_policy import load_meta
 
@@ -174,28 +185,35 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
             "summary": summarize(eps), "episodes": eps, "config": to_dict(cfg)}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="apf", help="apf | apf_los | pd | random | path of a saved SB3 model (.zip)")
-    ap.add_argument("--scenario", default="paper_obstacle", help="a name of formation_env.scenario_names()")
-    ap.add_argument("--episodes", type=int, default=20, help="number of episodes (seeds seed .. seed+episodes-1)")
-    ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--json", metavar="FILE", help="write the summary and per-episode metrics here")
+PROG = "python -m baselines.evaluate"
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default="apf", type=cli.policy,
+                    help="apf | apf_los | pd | random | path of a saved SB3 model (.zip)")
+    ap.add_argument("--scenario", default="paper_obstacle", type=cli.scenario,
+                    help="a name of formation_env.scenario_names()")
+    ap.add_argument("--episodes", type=cli.positive_int, default=20,
+                    help="number of episodes (seeds seed .. seed+episodes-1)")
+    ap.add_argument("--seed", type=cli.non_negative_int, default=0, help="first seed")
+    ap.add_argument("--json", metavar="FILE", type=cli.output_file,
+                    help="write the summary and per-episode metrics here (its directory must exist)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
-    if args.episodes < 1:
-        ap.error("--episodes must be at least 1")
-    try:
-        res = evaluate(args.policy, args.scenario, args.episodes, args.seed, progress=not args.no_progress)
-    except (ValueError, TypeError, FileNotFoundError) as e:
-        ap.error(str(e))
+    res = evaluate(args.policy, args.scenario, args.episodes, args.seed, progress=not args.no_progress)
     print(format_table(res["summary"], f"{args.policy} on {args.scenario}, {args.episodes} episodes from seed {args.seed}"))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(json_safe(res), f, indent=1)
+        cli.atomic_write(args.json, json.dumps(json_safe(res), indent=1))
         print(f"wrote {args.json}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; returns the exit status (a bad argument exits with status 2, an
+    expected failure, such as a policy's NaN action, prints one line on stderr and returns 1)."""
+    return cli.run(_main, PROG, argv)
 
 
 if __name__ == "__main__":

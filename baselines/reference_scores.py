@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any, Sequence
 
 import numpy as np
 
+from baselines import cli
 from baselines.evaluate import LABELS, json_safe, evaluate
 from baselines.train_sb3 import git_commit
 from formation_env.core import METRICS
@@ -73,27 +75,44 @@ def markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.reference_scores", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--out", default="docs/reference_scores", help="writes OUT.json and OUT.md")
-    ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), help="comma-separated: apf, apf_los, pd, random, model paths")
-    ap.add_argument("--scenarios", default=",".join(SUITE), help="comma-separated scenario names")
+PROG = "python -m baselines.reference_scores"
+
+
+def output_prefix(text: str) -> str:
+    """``--out``: OUT.json and OUT.md must both be writable files."""
+    if not text or text.endswith(os.sep):
+        raise argparse.ArgumentTypeError(f"must be a path prefix (OUT of OUT.json and OUT.md), got {text!r}")
+    for ext in (".json", ".md"):
+        cli.output_file(text + ext)
+    return text
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=cli.positive_int, default=500)
+    ap.add_argument("--out", default="docs/reference_scores", type=output_prefix,
+                    help="writes OUT.json and OUT.md (the directory must exist)")
+    ap.add_argument("--policies", default=",".join(DEFAULT_POLICIES), type=cli.listed(cli.policy),
+                    help="comma-separated: apf, apf_los, pd, random, model paths")
+    ap.add_argument("--scenarios", default=",".join(SUITE), type=cli.listed(cli.scenario),
+                    help="comma-separated scenario names")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    policies = [p for p in args.policies.split(",") if p]
-    scenarios = [s for s in args.scenarios.split(",") if s]
+    policies, scenarios = args.policies, args.scenarios
     command = "python -m baselines.reference_scores " + " ".join(sys.argv[1:] if argv is None else argv)
     data = {"episodes": args.episodes, "policies": policies, "scenarios": scenarios, "command": command.strip(),
             "commit": git_commit(), "results": compute(policies, scenarios, args.episodes, not args.no_progress)}
-    with open(args.out + ".json", "w") as f:
-        json.dump(json_safe(data), f, indent=1)
-    with open(args.out + ".md", "w") as f:
-        f.write(markdown(data))
+    cli.atomic_write(args.out + ".json", json.dumps(json_safe(data), indent=1))
+    cli.atomic_write(args.out + ".md", markdown(data))
     print(markdown(data))
     print(f"wrote {args.out}.json and {args.out}.md")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; returns the exit status (see :func:`baselines.cli.run`)."""
+    return cli.run(_main, PROG, argv)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ written to ``summary.json`` and ``summary.md``.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import sys
@@ -23,8 +24,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from baselines import cli
 from baselines.common import make_policy
 from baselines.evaluate import json_safe, format_table, run_episodes, summarize
+from formation_env import validation as V
 from formation_env.config import make_config
 
 RUNS = (
@@ -100,11 +103,15 @@ def plot_run(ep: dict[str, Any], title: str, path: str, leader_xy: np.ndarray, q
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
     plt.close(fig)
+    cli.atomic_write(path, buf.getvalue())
 
 
 def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True) -> dict[str, Any]:
+    episodes = V.integer("episodes", episodes, 1)
+    seed = V.integer("seed", seed, 0)
     os.makedirs(out, exist_ok=True)
     summary: dict[str, Any] = {}
     for key, scenario, policy_name, title in RUNS:
@@ -136,10 +143,8 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
               f"max final formation error {outcome['max_final_formation_error']:.3g} m; "
               f"max formation error {REFORM_AFTER_S:g}-{destination:g} s {outcome['max_reform_error']:.3g} m; "
               f"figure {fig_path}")
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(json_safe(summary), f, indent=1)
-    with open(os.path.join(out, "summary.md"), "w") as f:
-        f.write(summary_markdown(summary))
+    cli.atomic_write(os.path.join(out, "summary.json"), json.dumps(json_safe(summary), indent=1))
+    cli.atomic_write(os.path.join(out, "summary.md"), summary_markdown(summary))
     print(f"\nwrote {os.path.join(out, 'summary.json')} and summary.md")
     return summary
 
@@ -157,18 +162,25 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(rows) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.reproduce_paper", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/paper", help="folder for the figures and summary (default results/paper)")
-    ap.add_argument("--episodes", type=int, default=20, help="seeds per run (default 20)")
-    ap.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+PROG = "python -m baselines.reproduce_paper"
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="results/paper", type=cli.output_dir,
+                    help="folder for the figures and summary (default results/paper; made if missing)")
+    ap.add_argument("--episodes", type=cli.positive_int, default=20, help="seeds per run (default 20)")
+    ap.add_argument("--seed", type=cli.non_negative_int, default=0, help="first seed (default 0)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    if args.episodes < 1:
-        ap.error("--episodes must be at least 1")
     reproduce(args.out, args.episodes, args.seed, progress=not args.no_progress)
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; returns the exit status (see :func:`baselines.cli.run`)."""
+    return cli.run(_main, PROG, argv)
 
 
 if __name__ == "__main__":

@@ -262,9 +262,9 @@ def _check_consistency(c: FormationConfig) -> None:
         raise ConfigError(f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most "
                           f"{V.MAX_SUBSTEPS}")
     if c.max_steps < 1:
-        raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step ({dt} s)")
+        raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step (ctrl_dt {dt} s)")
     if c.max_steps > V.MAX_EPISODE_STEPS:
-        raise ConfigError(f"episode_seconds={c.episode_seconds:g} makes {c.max_steps} agent steps of {dt:g} s per "
+        raise ConfigError(f"episode_seconds={c.episode_seconds:g} makes {c.max_steps} agent steps of ctrl_dt={dt:g} s per "
                           f"episode; valid: at most {V.MAX_EPISODE_STEPS} (the episode's tables must fit in memory)")
     try:
         path = c.path
@@ -272,13 +272,14 @@ def _check_consistency(c: FormationConfig) -> None:
     except ConfigError:
         raise
     except (ValueError, TypeError) as e:
-        raise ConfigError(f"leader_path / formation: {e}") from None
+        raise ConfigError(f"leader_path, leader_speed, formation or formation_spacing: {e}") from None
     _check_path(c, path)
     if n > 1:
         d = np.linalg.norm(offsets[:, None, :2] - offsets[None, :, :2], axis=-1) + np.eye(n) * 1e9
         if d.min() < 2 * c.quad_radius:
             raise ConfigError(f"formation slots are {d.min():.3f} m apart, closer than two quadrotor radii "
-                              f"({2 * c.quad_radius} m)")
+                              f"({2 * c.quad_radius} m); valid: formation and formation_spacing whose slots are at "
+                              f"least 2 quad_radius apart")
     start = c.start_positions()
     if c.altitude <= c.bounds.z[0] or c.altitude >= c.bounds.z[1]:
         raise ConfigError(f"altitude {c.altitude} m is outside the bounds' z range {c.bounds.z}")
@@ -286,13 +287,14 @@ def _check_consistency(c: FormationConfig) -> None:
     if not np.all(c.bounds.contains(corners)):
         i = int(np.flatnonzero(~np.all(c.bounds.contains(corners), axis=1))[0])
         raise ConfigError(f"start position of quad_{i} {tuple(start[i].tolist())} with start_noise={c.start_noise} m "
-                          f"is not inside the bounds {c.bounds}; valid: start positions within the bounds by at "
-                          f"least start_noise in x and y")
+                          f"is not inside the bounds {c.bounds}; valid: start positions (start, start_offset) within "
+                          f"the bounds by at least start_noise in x and y")
     if n > 1:
         ds = np.linalg.norm(start[:, None, :2] - start[None, :, :2], axis=-1) + np.eye(n) * 1e9
         if ds.min() < 2 * (c.quad_radius + c.start_noise):
             raise ConfigError(f"start positions are {ds.min():.3f} m apart: they may touch after the "
-                              f"start_noise of {c.start_noise} m")
+                              f"start_noise of {c.start_noise} m; valid: start positions (start, formation_spacing) "
+                              f"at least 2 (quad_radius + start_noise) apart")
     if not callable(c.obstacles):
         _check_static_obstacles(c, start, destination_slots(c))
     V.check_dynamics(c.quad.mass, (c.quad.ixx, c.quad.iyy, c.quad.izz), c.quad.g, dataclasses.asdict(c.gains),
@@ -311,7 +313,7 @@ def _check_path(c: FormationConfig, path: LeaderPath) -> None:
         raise ConfigError(f"leader_path {c.leader_path!r} must give finite (x, y) positions and velocities, got "
                           f"{pos.tolist()} and {vel.tolist()} at t = {t.tolist()} s")
     if np.abs(pos).max() > V.MAX_MAGNITUDE or np.abs(vel).max() > V.MAX_MAGNITUDE:
-        raise ConfigError(f"leader_path {c.leader_path!r} leaves +-{V.MAX_MAGNITUDE:g} m or m/s")
+        raise ConfigError(f"leader_path {c.leader_path!r} (with leader_speed) leaves +-{V.MAX_MAGNITUDE:g} m or m/s")
 
 
 def destination_slots(c: FormationConfig) -> NDArray[np.float64] | None:
@@ -331,13 +333,14 @@ def _check_static_obstacles(c: FormationConfig, start: NDArray, dest: NDArray | 
     if len(bad):
         i, j = bad[0]
         raise ConfigError(f"obstacle {j} {tuple(obs[j])} overlaps the start position of quad_{i} "
-                          f"{tuple(start[i, :2])} (with quad_radius and start_noise)")
+                          f"{tuple(start[i, :2])} (with quad_radius and start_noise); valid: obstacles whose surfaces "
+                          f"are at least quad_radius + start_noise from every start position (start, start_offset)")
     if dest is not None:
         clear = np.linalg.norm(dest[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
         bad = np.argwhere(clear < c.quad_radius)
         if len(bad):
             i, j = bad[0]
-            raise ConfigError(f"obstacle {j} {tuple(obs[j])} covers the destination slot of quad_{i} "
+            raise ConfigError(f"obstacles[{j}] = {tuple(obs[j])} covers the destination slot of quad_{i} "
                               f"{tuple(np.round(dest[i], 6).tolist())} (the slot where the leader stops); valid: "
                               f"surfaces at least quad_radius={c.quad_radius} m from every destination slot")
 

@@ -12,6 +12,8 @@ Integers (counts, seeds) must be ``int`` or ``np.integer``: ``3.0`` is refused.
 
 from __future__ import annotations
 
+import cmath
+import math
 import numbers
 from typing import Any, Sequence
 
@@ -180,15 +182,16 @@ def real_array(name: str, v: Any, columns: int, rows: int | None = None, what: s
 def rk4_amplification(z: complex) -> float:
     """|R(z)| of classical RK4, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24: one step of y' = lam y
     multiplies y by R(lam dt)."""
+    if not abs(z) < 1e3:  # far outside the stability region (|z| < 2.83); z^4 could overflow
+        return math.inf
     return abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
 
 
 def pd_poles(kp: float, kd: float, scale: float) -> tuple[complex, complex]:
     """Roots of ``s^2 + scale kd s + scale kp``: the closed-loop poles of a PD loop on a double
     integrator of gain ``scale`` (1/inertia, or g for the position loops)."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        b, c = scale * kd, scale * kp
-        root = np.sqrt(complex(b * b - 4 * c))
+    b, c = scale * kd, scale * kp  # Python floats: an overflow is inf, then the poles are not finite
+    root = cmath.sqrt(complex(b * b - 4 * c))
     return (-b + root) / 2, (-b - root) / 2
 
 
@@ -212,17 +215,19 @@ def check_dynamics(mass: float, inertia: tuple[float, float, float], g: float, g
     for axis, scale in loops:
         kp, kd = gains[f"kp_{axis}"], gains[f"kd_{axis}"]
         for lam in pd_poles(kp, kd, scale):
-            amp = rk4_amplification(lam * sim_dt) if np.isfinite(lam) else np.inf
+            amp = rk4_amplification(lam * sim_dt) if cmath.isfinite(lam) else math.inf
             if not amp <= 1.0 + 1e-12:
                 raise ConfigError(
-                    f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g} make the {axis} loop diverge at sim_dt={sim_dt:g} s "
+                    f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g} (with the quad's inertia and g) make the {axis} loop "
+                    f"diverge at sim_dt={sim_dt:g} s "
                     f"(closed-loop pole {complex(lam):.4g}/s, RK4 amplification {amp:.4g} per step > 1); valid: "
                     f"gains whose poles lam satisfy |R(lam sim_dt)| <= 1 (lower the gains or sim_dt)")
     for name, torque, inert in (("ixx", max_torque_xy, ixx), ("iyy", max_torque_xy, iyy), ("izz", max_torque_z, izz)):
         kick = torque / (2.0 * inert) * sim_dt**2
         if not kick <= MAX_ATTITUDE_KICK:
             raise ConfigError(
-                f"quad.{name}={inert:g} kg m^2 is too small for the torque limit {torque:g} N m at sim_dt={sim_dt:g} s: "
+                f"quad.{name}={inert:g} kg m^2 is too small for the torque limit (limits) {torque:g} N m at "
+                f"sim_dt={sim_dt:g} s: "
                 f"the saturated torque turns the quadrotor {kick:.3g} rad in one physics step; valid: "
                 f"torque / (2 {name}) sim_dt^2 <= {MAX_ATTITUDE_KICK} rad")
     for axis in ("x", "y"):

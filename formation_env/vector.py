@@ -137,8 +137,8 @@ class FormationVectorEnv(VectorEnv):
             seeds = [V.seed(seed) + i for i in range(self.num_envs)]
         else:
             if isinstance(seed, (str, bytes)) or not isinstance(seed, (list, tuple, np.ndarray)):
-                raise V.SeedTypeError(f"seed must be None, a non-negative integer or a list of {self.num_envs} "
-                                      f"of them, got {seed!r}")
+                raise V.SeedTypeError(f"seed must be None or a non-negative integer (or a list of {self.num_envs} "
+                                      f"of them), got {seed!r}")
             seeds = [V.seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
                 raise V.SeedError(f"expected {self.num_envs} seeds, got {len(seeds)}")

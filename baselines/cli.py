@@ -1,0 +1,132 @@
+"""What the command-line tools share: arguments checked before any episode flies, outputs written
+atomically, every expected failure one line on stderr and a non-zero exit (never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from typing import Callable, Sequence
+
+from formation_env.scenarios import scenario_names
+from formation_env.validation import InputError, ResetNeeded
+
+BASELINE_POLICIES = ("apf", "apf_los", "pd", "random")
+# Failures a user can cause (bad input, a file that is missing or unwritable, a policy that
+# returns NaN): reported in one line. Anything else is a bug and keeps its traceback.
+EXPECTED_ERRORS = (InputError, ResetNeeded, ValueError, TypeError, KeyError, OSError)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse whose errors are one line on stderr (``prog: error: message``), exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def scenario(text: str) -> str:
+    if text not in scenario_names():
+        raise argparse.ArgumentTypeError(f"unknown scenario {text!r}; valid: {', '.join(scenario_names())}")
+    return text
+
+
+def policy(text: str) -> str:
+    """A baseline's name or the path of an existing saved model (.zip)."""
+    if text in BASELINE_POLICIES:
+        return text
+    if text.endswith(".zip"):
+        if not os.path.isfile(text):
+            raise argparse.ArgumentTypeError(f"no saved model at {text!r} (not a file)")
+        return text
+    raise argparse.ArgumentTypeError(f"unknown policy {text!r}; valid: {', '.join(BASELINE_POLICIES)} or the path "
+                                     "of a saved SB3 model (.zip)")
+
+
+def listed(item: Callable[[str], str]) -> Callable[[str], list[str]]:
+    """A comma-separated list, each item checked by ``item``; at least one."""
+    def parse(text: str) -> list[str]:
+        items = [t for t in text.split(",") if t]
+        if not items:
+            raise argparse.ArgumentTypeError(f"must name at least one, got {text!r}")
+        return [item(t) for t in items]
+
+    return parse
+
+
+def output_file(text: str) -> str:
+    """A file to write: its folder exists and is writable, and it is not a folder itself."""
+    if not text:
+        raise argparse.ArgumentTypeError("must be a file path, got ''")
+    if os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is a directory, not a file")
+    folder = os.path.dirname(os.path.abspath(text))
+    if not os.path.isdir(folder):
+        raise argparse.ArgumentTypeError(f"the directory of {text!r} does not exist ({folder})")
+    if not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write into the directory of {text!r} ({folder})")
+    return text
+
+
+def output_dir(text: str) -> str:
+    """A folder to write into: an existing writable folder, or one that can be made (no part of
+    the path is a file)."""
+    if not text:
+        raise argparse.ArgumentTypeError("must be a directory path, got ''")
+    path = os.path.abspath(text)
+    probe = path
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise argparse.ArgumentTypeError(f"cannot make the directory {text!r}: {probe} is a file")
+    if not os.access(probe, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write into {probe}")
+    return text
+
+
+def atomic_write(path: str, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename: a
+    reader sees the old file or the whole new one, never a part."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(main: Callable[[Sequence[str] | None], int], prog: str, argv: Sequence[str] | None = None) -> int:
+    """``main(argv)``, with an expected failure turned into one line on stderr and exit status 1."""
+    try:
+        return main(argv)
+    except EXPECTED_ERRORS as e:
+        text = str(e).strip().replace("\n", " ") or type(e).__name__
+        print(f"{prog}: error: {text}", file=sys.stderr)
+        return 1
