@@ -312,6 +312,10 @@ def _check_path(c: FormationConfig, path: LeaderPath) -> None:
     if pos.shape != (2, 2) or vel.shape != (2, 2) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
         raise ConfigError(f"leader_path {c.leader_path!r} must give finite (x, y) positions and velocities, got "
                           f"{pos.tolist()} and {vel.tolist()} at t = {t.tolist()} s")
+    d = path.duration
+    if not (d == np.inf or (np.isfinite(d) and 0 <= d <= V.MAX_MAGNITUDE)):
+        raise ConfigError(f"leader_path {c.leader_path!r} with leader_speed={c.leader_speed!r} takes {d:g} s to its "
+                          f"destination; valid: at most {V.MAX_MAGNITUDE:g} s (or a closed path)")
     if np.abs(pos).max() > V.MAX_MAGNITUDE or np.abs(vel).max() > V.MAX_MAGNITUDE:
         raise ConfigError(f"leader_path {c.leader_path!r} (with leader_speed) leaves +-{V.MAX_MAGNITUDE:g} m or m/s")
 
