@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_env import validation as V
+
 TERMS = ("formation", "collision", "crash", "effort", "proximity")
 NUM_TERMS = len(TERMS)
 
@@ -38,12 +40,9 @@ class RewardWeights:
     safety_margin: float = 0.5  # m
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"reward weight {f.name} must be a non-negative finite number, got {v!r}")
-        if self.formation_scale <= 0 or self.safety_margin <= 0:
-            raise ValueError("formation_scale and safety_margin must be positive")
+        for f in dataclasses.fields(self):  # scales are lengths (> 0), the rest weights (>= 0)
+            check = V.positive if f.name in ("formation_scale", "safety_margin") else V.non_negative
+            object.__setattr__(self, f.name, check(f"RewardWeights.{f.name}", getattr(self, f.name)))
 
 
 def weights_array(w: RewardWeights) -> np.ndarray:
