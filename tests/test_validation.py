@@ -279,7 +279,7 @@ def test_a_nan_emitting_policy_fails_evaluate_with_a_clear_error(monkeypatch, ca
     cfg = formation_env.make_config("paper_obstacle")
     with pytest.raises(ActionError, match=r"policy 'nan' \(seed 6\): the action of quad_2 in environment 1 contains NaN"):
         ev.run_episodes(_NaNPolicy(), cfg, [5, 6, 7])
-    monkeypatch.setattr("baselines.common.make_policy", lambda *a, **k: _NaNPolicy())
+    monkeypatch.setattr("baselines.evaluate.make_policy", lambda *a, **k: _NaNPolicy())
     assert ev.main(["--episodes", "3", "--seed", "5", "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error: policy 'nan' (seed 6)" in err and "Traceback" not in err
