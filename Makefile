@@ -20,7 +20,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,dev]"
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev]"
 	touch $(STAMP)
 
 install: $(STAMP)

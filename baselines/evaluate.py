@@ -1,9 +1,12 @@
 """Any policy x scenario x seeds -> a table of metrics (mean and 95% interval) and JSON.
 
     python -m baselines.evaluate --policy apf --scenario paper_obstacle --episodes 20 --seed 0 --json out.json
+    python -m baselines.evaluate --policy apf --scenario wall --episodes 20 --video results/videos --video-episodes 2
 
 Episodes run side by side in one batched core (``formation_env.core.FormationCore``), each with
 its own seed (``seed, seed + 1, ...``): the same physics, to the bit, as the PettingZoo env.
+``--video DIR`` also writes one MP4 (a GIF without ffmpeg) for each of the first ``--video-episodes``
+episodes, ``POLICY_SCENARIO_seedS.mp4``, drawn from the batch as it flies (the scores do not change).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import Any, Callable, Sequence
 
@@ -30,11 +34,14 @@ def run_episodes(
     batch_size: int = 64,
     record: bool = False,
     progress: bool = False,
+    recorder: Any = None,
 ) -> list[dict[str, Any]]:
     """Fly one episode per seed; returns per-episode metrics (and trajectories if ``record``).
 
     ``policy.act`` maps observations (B, N, D) to actions (B, N, A). A recorded episode holds
     ``positions`` (T+1, N, 3), ``slots`` (T+1, N, 3), ``alive`` (T+1, N) and ``time`` (T+1,).
+    ``recorder``: a :class:`formation_env.render.EpisodeRecorder` that draws the episodes of the
+    seeds it has sinks for, as the batch flies (it only reads the core).
     """
     seeds = list(seeds)
     results: list[dict[str, Any]] = []
@@ -50,12 +57,16 @@ def run_episodes(
         if hasattr(policy, "reset"):
             policy.reset(seed=chunk[0])
         obs = core.reset(seeds=chunk)
+        if recorder is not None:
+            recorder.begin(core, chunk)
         finished: list[dict[str, Any] | None] = [None] * len(chunk)
         traj = {"positions": [core.state[..., 0:3].copy()], "slots": [core.slots()[0]], "alive": [core.alive.copy()],
                 "time": [core.time().copy()]} if record else None
         for _ in range(core.max_steps):
             r = core.step(policy.act(obs))
             obs = r.obs
+            if recorder is not None:
+                recorder.capture(r)
             if record:
                 traj["positions"].append(core.state[..., 0:3].copy())
                 traj["slots"].append(core.slots()[0])
@@ -68,6 +79,8 @@ def run_episodes(
                         bar.update(1)
             if all(f is not None for f in finished):
                 break
+        if recorder is not None:
+            recorder.end()
         if record:
             for e, f in enumerate(finished):
                 end = int(f["length"]) + 1
@@ -158,9 +171,18 @@ def json_safe(x: Any) -> Any:
     return x
 
 
+def video_name(policy_name: str, scenario: str, seed: int) -> str:
+    """The file name (no folder, no suffix) of an episode's video."""
+    stem = os.path.splitext(os.path.basename(policy_name))[0] if policy_name.endswith(".zip") else policy_name
+    return f"{stem}_{scenario}_seed{seed}"
+
+
 def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, progress: bool = False,
+             video_dir: str | None = None, video_episodes: int = 1, render_options: Any = None,
              **overrides: Any) -> dict[str, Any]:
-    """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``."""
+    """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``
+    (and ``"videos"``, the files written, with ``video_dir``: one for each of the first
+    ``video_episodes`` episodes, at the env's ``render_fps``)."""
     from baselines.common import make_policy
 
     if policy_name.endswith(".zip"):  # a saved model brings the settings its spaces depend on
@@ -169,9 +191,20 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
         overrides = {**load_meta(policy_name)["env"], **overrides}
     cfg = make_config(scenario, **overrides)
     policy = make_policy(policy_name, cfg, seed=seed)
-    eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress)
-    return {"policy": policy_name, "scenario": scenario, "episodes_run": episodes, "seed": seed,
-            "summary": summarize(eps), "episodes": eps, "config": to_dict(cfg)}
+    recorder = writers = None
+    if video_dir is not None:
+        from formation_env.render import EpisodeRecorder, VideoWriter
+
+        os.makedirs(video_dir, exist_ok=True)
+        writers = {s: VideoWriter(os.path.join(video_dir, video_name(policy_name, scenario, s) + ".mp4"),
+                                  1.0 / cfg.agent_dt) for s in range(seed, seed + min(video_episodes, episodes))}
+        recorder = EpisodeRecorder(writers, render_options)
+    eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder)
+    out = {"policy": policy_name, "scenario": scenario, "episodes_run": episodes, "seed": seed,
+           "summary": summarize(eps), "episodes": eps, "config": to_dict(cfg)}
+    if writers is not None:
+        out["videos"] = [{"seed": s, "path": w.path, "frames": w.frames, "note": w.fallback} for s, w in writers.items()]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -183,11 +216,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--json", metavar="FILE", help="write the summary and per-episode metrics here")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--video", metavar="DIR", help="write an MP4 (GIF without ffmpeg) of the first episodes here")
+    ap.add_argument("--video-episodes", type=int, metavar="K", help="how many episodes --video records (default 1)")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be at least 1")
+    if args.video_episodes is not None and args.video is None:
+        ap.error("--video-episodes needs --video DIR")
+    video_episodes = 1 if args.video_episodes is None else args.video_episodes
+    if args.video is not None:
+        if not 1 <= video_episodes <= args.episodes:
+            ap.error(f"--video-episodes must be from 1 to --episodes ({args.episodes}), got {video_episodes}")
+        if os.path.exists(args.video) and not os.path.isdir(args.video):
+            ap.error(f"--video {args.video!r} exists and is not a folder")
+        try:
+            import PIL  # noqa: F401  (frames)
+        except ImportError:
+            ap.error('--video needs Pillow and imageio-ffmpeg: pip install "formation_env[video]"')
     try:
-        res = evaluate(args.policy, args.scenario, args.episodes, args.seed, progress=not args.no_progress)
+        res = evaluate(args.policy, args.scenario, args.episodes, args.seed, progress=not args.no_progress,
+                       video_dir=args.video, video_episodes=video_episodes)
     except (ValueError, TypeError, FileNotFoundError) as e:
         ap.error(str(e))
     print(format_table(res["summary"], f"{args.policy} on {args.scenario}, {args.episodes} episodes from seed {args.seed}"))
@@ -195,6 +243,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         with open(args.json, "w") as f:
             json.dump(json_safe(res), f, indent=1)
         print(f"wrote {args.json}")
+    for v in res.get("videos", []):
+        if v["note"]:
+            print(v["note"])
+        print(f"wrote {v['path']} ({v['frames']} frames)")
     return 0
 
 

@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
-from formation_env.render import RenderMixin
+from formation_env.render import RenderMixin, RenderOptions, as_render_options
 from formation_env.rewards import TERMS
 
 RENDER_MODES = ("human", "rgb_array")
@@ -133,6 +133,8 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     ``formation``, ``leader_path``, ``obstacles=[(x, y, r), ...]``, ``sensing_radius``,
     ``action_type``, ``sim_dt``, ``ctrl_dt``, ``episode_seconds``, ``reward``, ... Unknown keys raise.
     ``render_mode``: ``"rgb_array"`` (a top-down frame) or ``"human"`` (a matplotlib window).
+    ``render_options``: a :class:`formation_env.render.RenderOptions` (or a dict of its fields):
+    frame size, what is drawn, colours.
 
     ``step(actions)`` needs an action for every agent in ``env.agents``; an unknown agent name, a
     missing agent, a wrong shape or a NaN/inf value raises; actions for agents whose episode has
@@ -142,11 +144,13 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     metadata = {"render_modes": list(RENDER_MODES), "name": "formation_v0", "is_parallelizable": True,
                 "render_fps": 10}
 
-    def __init__(self, scenario: str | None = None, render_mode: str | None = None, **overrides: Any):
+    def __init__(self, scenario: str | None = None, render_mode: str | None = None,
+                 render_options: RenderOptions | dict | None = None, **overrides: Any):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
         self.config: FormationConfig = make_config(scenario, **overrides)
         self.render_mode = render_mode
+        self.render_options = as_render_options(render_options)
         self.core = FormationCore(self.config, num_envs=1)
         self.layout = self.core.layout
         n = self.config.num_agents

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from formation_env.config import make_config
 from formation_env.core import FormationCore, StepResult
-from formation_env.render import RenderMixin, core_frame
+from formation_env.render import RenderMixin, RenderOptions, as_render_options, core_frame
 
 ENV_ID = "formation_env/Formation-v0"
 
@@ -72,11 +72,12 @@ class _Joint:
 
 class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
     """The formation as one Gymnasium agent (see the module docstring). Same arguments as
-    ``formation_env.parallel_env``: ``scenario``, ``render_mode`` and config overrides."""
+    ``formation_env.parallel_env``: ``scenario``, ``render_mode``, ``render_options`` and config overrides."""
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario: str | None = None, render_mode: str | None = None, **config: Any):
+    def __init__(self, scenario: str | None = None, render_mode: str | None = None,
+                 render_options: RenderOptions | dict | None = None, **config: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None")
         self._joint = _Joint(1, scenario, config)
@@ -85,6 +86,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         self.observation_space = self._joint.single_observation_space
         self.action_space = self._joint.single_action_space
         self.render_mode = render_mode
+        self.render_options = as_render_options(render_options)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self._viewer = None
         self._trail: list[NDArray] = []
@@ -119,7 +121,8 @@ class FormationVectorEnv(VectorEnv):
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP, "render_fps": 10}
 
-    def __init__(self, num_envs: int = 1, scenario: str | None = None, render_mode: str | None = None, **config: Any):
+    def __init__(self, num_envs: int = 1, scenario: str | None = None, render_mode: str | None = None,
+                 render_options: RenderOptions | dict | None = None, **config: Any):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array'] or None")
         self._joint = _Joint(num_envs, scenario, config)
@@ -127,6 +130,8 @@ class FormationVectorEnv(VectorEnv):
         self.core = self._joint.core
         self.num_envs = num_envs
         self.render_mode = render_mode
+        self.render_options = as_render_options(render_options)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self.single_observation_space = self._joint.single_observation_space
         self.single_action_space = self._joint.single_action_space
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
@@ -169,7 +174,7 @@ class FormationVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode is None:
             return None
-        return np.stack([core_frame(self.core, e) for e in range(self.num_envs)])
+        return np.stack([core_frame(self.core, e, options=self.render_options) for e in range(self.num_envs)])
 
     def close_extras(self, **kwargs: Any) -> None:
         pass
