@@ -8,7 +8,7 @@ OUT     ?= results/paper
 .PHONY: demo test install bench reference clean help
 
 help:
-	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
+	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures and a video of Fig. 10 to $(OUT)"
 	@echo "make test   - set up $(VENV), run the whole test suite"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
 	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"

@@ -171,6 +171,16 @@ def json_safe(x: Any) -> Any:
     return x
 
 
+def config_for(policy_name: str, scenario: str, **overrides: Any) -> FormationConfig:
+    """The config ``policy_name`` flies ``scenario`` with: a saved model (.zip) brings the settings
+    its spaces depend on (its JSON's ``env``), under ``overrides``."""
+    if policy_name.endswith(".zip"):
+        from baselines.sb3_policy import load_meta
+
+        overrides = {**load_meta(policy_name)["env"], **overrides}
+    return make_config(scenario, **overrides)
+
+
 def video_name(policy_name: str, scenario: str, seed: int) -> str:
     """The file name (no folder, no suffix) of an episode's video."""
     stem = os.path.splitext(os.path.basename(policy_name))[0] if policy_name.endswith(".zip") else policy_name
@@ -185,11 +195,7 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
     ``video_episodes`` episodes, at the env's ``render_fps``)."""
     from baselines.common import make_policy
 
-    if policy_name.endswith(".zip"):  # a saved model brings the settings its spaces depend on
-        from baselines.sb3_policy import load_meta
-
-        overrides = {**load_meta(policy_name)["env"], **overrides}
-    cfg = make_config(scenario, **overrides)
+    cfg = config_for(policy_name, scenario, **overrides)
     policy = make_policy(policy_name, cfg, seed=seed)
     recorder = writers = None
     if video_dir is not None:

@@ -10,7 +10,9 @@ Flies three runs, each over ``--episodes`` seeds (small random perturbations of 
 
 For each, a figure of the first seed (trajectories, obstacles, the formation triangle at
 intervals, formation error over time) and the measured outcome over every seed, printed and
-written to ``summary.json`` and ``summary.md``.
+written to ``summary.json`` and ``summary.md``; and a video of Fig. 10's first seed at twice real
+time, ``fig10_paper_obstacle_apf.mp4`` (a GIF without ffmpeg; ``--no-video`` skips it; needs the
+``video`` extra).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ RUNS = (
     ("fig9", "paper_obstacle", "pd", "Fig. 9: obstacles, PD only"),
     ("fig10", "paper_obstacle", "apf", "Fig. 10: obstacles, APF + PD"),
 )
+VIDEO_RUN = "fig10"
+VIDEO_SPEED = 2.0  # episode seconds per video second
 # After the second obstacle: the leader is 2 m past it (x = 10 m at 0.5 m/s).
 REFORM_AFTER_S = 20.0
 
@@ -104,13 +108,31 @@ def plot_run(ep: dict[str, Any], title: str, path: str, leader_xy: np.ndarray, q
     plt.close(fig)
 
 
-def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True) -> dict[str, Any]:
+def _video_recorder(path: str, fps: float, seed: int):
+    """A recorder of episode ``seed`` into ``path`` and its writer, or None (and why) without the video extra."""
+    try:
+        from formation_env.render import EpisodeRecorder, VideoWriter
+
+        writer = VideoWriter(path, fps)
+    except ImportError as e:
+        return None, None, str(e)
+    return EpisodeRecorder({seed: writer}), writer, None
+
+
+def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True, video: bool = True) -> dict[str, Any]:
     os.makedirs(out, exist_ok=True)
     summary: dict[str, Any] = {}
     for key, scenario, policy_name, title in RUNS:
         cfg = make_config(scenario)
         policy = make_policy(policy_name, cfg)
-        eps = run_episodes(policy, cfg, range(seed, seed + episodes), record=True, progress=progress)
+        recorder = writer = None
+        if video and key == VIDEO_RUN:
+            recorder, writer, why = _video_recorder(os.path.join(out, f"{key}_{scenario}_{policy_name}.mp4"),
+                                                    VIDEO_SPEED / cfg.agent_dt, seed)
+            if recorder is None:
+                print(f"no video of {key}: {why}")
+        eps = run_episodes(policy, cfg, range(seed, seed + episodes), record=True, progress=progress,
+                           recorder=recorder)
         stats = summarize(eps)
         destination = cfg.path.duration
         reform = [reform_error(e["trajectory"], REFORM_AFTER_S, destination) for e in eps]
@@ -131,6 +153,11 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
         plot_run(eps[0], f"{title} (seed {seed})", fig_path, cfg.path.position(np.linspace(0, destination, 200)),
                  cfg.quad_radius)
         outcome["figure"] = fig_path
+        if writer is not None:
+            outcome["video"] = writer.path
+            if writer.fallback:
+                print(writer.fallback)
+            print(f"video {writer.path} ({writer.frames} frames at {writer.fps:g} fps)")
         print(format_table(stats, f"\n{title}: {scenario} with {policy_name}, {episodes} seeds"))
         print(f"episodes without collision: {outcome['episodes_without_collision']}/{episodes}; "
               f"max final formation error {outcome['max_final_formation_error']:.3g} m; "
@@ -164,10 +191,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=20, help="seeds per run (default 20)")
     ap.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-video", action="store_true", help="no video of Fig. 10")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be at least 1")
-    reproduce(args.out, args.episodes, args.seed, progress=not args.no_progress)
+    reproduce(args.out, args.episodes, args.seed, progress=not args.no_progress, video=not args.no_video)
     return 0
 
 

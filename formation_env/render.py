@@ -425,8 +425,7 @@ def _draw_side(d, p: _Painter, scene: Scene, o: RenderOptions, colors, alive, tr
     f = _font(max(o.font_size - 2, 6) * ss)
     for z in (p.z0, scene.altitude, p.z1):
         _, zz = p.xz(0.0, z)
-        d.text((3 * ss, zz), f"{z:g} m", fill=(110, 110, 110), font=f, anchor="lm" if z not in (p.z0, p.z1) else
-               ("lb" if z == p.z0 else "lt"))
+        d.text((3 * ss, zz - ss), f"{z:g} m", fill=(110, 110, 110), font=f, anchor="lt" if z == p.z1 else "lb")
     d.text((p.W * ss - 4 * ss, top + 3 * ss), "side view (x, z)", fill=(110, 110, 110), font=f, anchor="rt")
     if trail is not None and len(trail) > 1:
         tx, tz = p.xz(trail[..., 0], trail[..., 2])
@@ -681,18 +680,34 @@ class VideoWriter:
         self.close()
 
 
-def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors: int = 128) -> str:
-    """Frames as a looping GIF at ``fps`` (GIF delays are whole centiseconds), one shared palette of
-    ``colors`` built from a sample of the frames, no dithering (flat areas stay flat and compress)."""
+def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors: int = 128,
+             keep: Sequence[Color] = PALETTE) -> str:
+    """Frames as a looping GIF at ``fps`` (GIF delays are whole centiseconds).
+
+    One palette for every frame: the colours ``keep`` (the quadrotors', which cover few pixels
+    and an adaptive palette would merge) and their trail shades, the rest chosen (median cut) from
+    a sample of the frames; no dithering, so flat areas stay flat, and the pixels a frame shares
+    with the one before are written as transparent (Pillow's ``optimize``), which is what keeps a
+    mostly still scene small."""
     Image, _, _ = _pil()
     if not frames:
         raise ValueError("save_gif needs at least one frame")
+    if not 2 <= int(colors) <= 255:
+        raise ValueError(f"colors = {colors!r} is invalid; valid: an integer from 2 to 255 (one index stays free "
+                         f"for transparency)")
+    fixed = list(dict.fromkeys([tuple(c) for c in keep] + [_lighter(tuple(c), 0.35) for c in keep]))
+    fixed = fixed[: max(int(colors) // 2, 0)]
     k = max(len(frames) // 8, 1)
     sample = np.concatenate([frames[i] for i in range(0, len(frames), k)][:8], axis=0)
-    palette = Image.fromarray(sample).quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
-    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    n_adaptive = max(int(colors) - len(fixed), 2)
+    adaptive = Image.fromarray(sample).quantize(colors=n_adaptive, method=Image.Quantize.MEDIANCUT)
+    entries = adaptive.getpalette()[: 3 * n_adaptive] + [v for c in fixed for v in c]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(entries)
+    images = [Image.fromarray(np.ascontiguousarray(f)).quantize(palette=palette, dither=Image.Dither.NONE)
+              for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=max(int(round(1000.0 / fps)), 20),
-                   loop=0, optimize=False, disposal=1)
+                   loop=0, optimize=True, disposal=1)
     return path
 
 
@@ -768,6 +783,46 @@ class EpisodeRecorder:
         for e in list(self._open):
             self._close(e)
         self._core = None
+
+
+def side_by_side(panels: Sequence[Sequence[NDArray[np.uint8]]], labels: Sequence[str],
+                 subtitles: Sequence[str] | None = None, gap: int = 6, font_size: int = 14,
+                 background: Color = (255, 255, 255)) -> list[NDArray[np.uint8]]:
+    """Several videos' frames next to one another, each under a header with its label (and a
+    subtitle line); a shorter one holds its last frame. All frames of all panels must have one
+    size. Returns the composite frames, of even height and width."""
+    Image, ImageDraw, _ = _pil()
+    if len(panels) == 0 or any(len(f) == 0 for f in panels):
+        raise ValueError("side_by_side needs at least one panel, each with at least one frame")
+    if len(labels) != len(panels) or (subtitles is not None and len(subtitles) != len(panels)):
+        raise ValueError(f"{len(panels)} panels need as many labels (got {len(labels)}) and subtitles")
+    shapes = {np.asarray(f).shape for fr in panels for f in fr}
+    if len(shapes) != 1:
+        raise ValueError(f"every frame of every panel must have one shape, got {sorted(shapes)}")
+    h, w, _ = shapes.pop()
+    ss = 2
+    f_label, f_sub = _font(font_size * ss), _font(max(font_size - 2, 6) * ss)
+    lines = 2 if subtitles is not None else 1
+    head = _even(font_size * 1.45 * lines + 8)
+    k = len(panels)
+    width = _even(k * w + (k - 1) * gap)
+    height = _even(head + h)
+    base = Image.new("RGB", (width * ss, height * ss), background)
+    d = ImageDraw.Draw(base)
+    for i, label in enumerate(labels):
+        x = (i * (w + gap) + w / 2) * ss
+        d.text((x, 4 * ss), label, fill=(20, 20, 20), font=f_label, anchor="mt")
+        if subtitles is not None:
+            d.text((x, (4 + font_size * 1.45) * ss), subtitles[i], fill=(90, 90, 90), font=f_sub, anchor="mt")
+    canvas = np.asarray(base.reduce(ss), dtype=np.uint8)
+    out = []
+    for t in range(max(len(f) for f in panels)):
+        frame = canvas.copy()
+        for i, fr in enumerate(panels):
+            x = i * (w + gap)
+            frame[head : head + h, x : x + w] = fr[min(t, len(fr) - 1)]
+        out.append(frame)
+    return out
 
 
 # --------------------------------------------------------------------------- one env, one episode
