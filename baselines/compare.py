@@ -44,9 +44,10 @@ def outcome(ep: dict[str, Any]) -> str:
 
 def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: int = 360, fps: float = 10.0,
             speed: float = 2.0, colors: int = 96, labels: Sequence[str] | None = None,
-            options: RenderOptions | None = None) -> dict[str, Any]:
-    """Fly each policy on ``scenario`` from ``seed`` and write the side-by-side video ``out``;
-    returns ``{"path", "frames", "bytes", "episodes": [metrics per policy], "note"}``."""
+            options: RenderOptions | None = None, **overrides: Any) -> dict[str, Any]:
+    """Fly each policy on ``scenario`` (with config ``overrides``) from ``seed`` and write the
+    side-by-side video ``out``; returns ``{"path", "frames", "bytes", "episodes": [metrics per
+    policy], "note"}``."""
     from baselines.common import make_policy
 
     check_video_path(out)
@@ -59,7 +60,7 @@ def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: 
     opts = options or RenderOptions(width=width, side_height=70, font_size=10, show_legend=False)
     panels, episodes = [], []
     for name in policies:
-        cfg = config_for(name, scenario)
+        cfg = config_for(name, scenario, **overrides)
         frames = FrameList()
         recorder = EpisodeRecorder({seed: frames}, opts, frame_dt=speed / fps)
         ep = run_episodes(make_policy(name, cfg, seed=seed), cfg, [seed], recorder=recorder)[0]
@@ -93,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=360, help="width of one panel in pixels (even; default 360)")
     ap.add_argument("--fps", type=float, default=10.0, help="frames per second of the video (default 10)")
     ap.add_argument("--speed", type=float, default=2.0, help="episode seconds per video second (default 2)")
-    ap.add_argument("--colors", type=int, default=96, help="GIF palette size, 2-256 (default 96)")
+    ap.add_argument("--colors", type=int, default=96, help="GIF palette size, 2-255 (default 96)")
     args = ap.parse_args(argv)
     policies = [p.strip() for p in args.policies.split(",") if p.strip()]
     if len(policies) < 2:
@@ -113,8 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--width must be an even number of pixels, at least 64; got {args.width}")
     if not (args.fps > 0 and args.speed > 0):
         ap.error(f"--fps and --speed must be positive; got {args.fps} and {args.speed}")
-    if not 2 <= args.colors <= 256:
-        ap.error(f"--colors must be from 2 to 256; got {args.colors}")
+    if not 2 <= args.colors <= 255:
+        ap.error(f"--colors must be from 2 to 255; got {args.colors}")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     try:
         res = compare(policies, args.scenario, args.seed, args.out, args.width, args.fps, args.speed, args.colors,

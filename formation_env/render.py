@@ -619,8 +619,8 @@ class VideoWriter:
         check_video_path(path)
         if not (isinstance(fps, (int, float, np.floating, np.integer)) and math.isfinite(fps) and 0 < fps <= 240):
             raise ValueError(f"fps = {fps!r} is invalid; valid: a number in (0, 240]")
-        if not 2 <= int(gif_colors) <= 256:
-            raise ValueError(f"gif_colors = {gif_colors!r} is invalid; valid: an integer from 2 to 256")
+        if not 2 <= int(gif_colors) <= 255:
+            raise ValueError(f"gif_colors = {gif_colors!r} is invalid; valid: an integer from 2 to 255")
         self.fps = float(fps)
         self.quality = float(quality)
         self.gif_colors = int(gif_colors)
