@@ -33,13 +33,13 @@ def policy_label(name: str) -> str:
 
 
 def outcome(ep: dict[str, Any]) -> str:
-    """One line: success, or what went wrong, and the formation RMSE."""
+    """One line: success, or what went wrong, and the formation error's RMS over the episode."""
     if ep["success"]:
         head = "success"
     else:
         bad = [f"{int(ep[k])} {w}" for k, w in (("agents_collided", "collided"), ("crashes", "crashed")) if ep[k]]
         head = ", ".join(bad) if bad else "not formed at the end"
-    return f"{head}; formation RMSE {ep['formation_rmse']:.2f} m"
+    return f"{head}; episode formation RMSE {ep['formation_rmse']:.2f} m"
 
 
 def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: int = 360, fps: float = 10.0,
@@ -122,8 +122,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       labels)
     except (ValueError, TypeError, FileNotFoundError, ImportError) as e:
         ap.error(str(e))
-    for p, e in zip(policies, res["episodes"]):
-        print(f"{policy_label(p)}: {outcome(e)}")
+    for p, e in zip(labels or [policy_label(p) for p in policies], res["episodes"]):
+        print(f"{p}: {outcome(e)}")
     if res["note"]:
         print(res["note"])
     print(f"wrote {res['path']} ({res['frames']} frames, {res['bytes'] / 1e6:.2f} MB)")

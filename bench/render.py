@@ -6,8 +6,10 @@
 Each configuration flies the APF + PD baseline for ``--steps`` agent steps (trails of that many
 points), then draws the frame ``--repeats`` times (after one warm-up call); the median and the
 min..max of the per-frame time are reported, for the default options (supersample 2, Lanczos) and
-for the faster box filter, and the time to encode a frame into an MP4 (libx264 through
-imageio-ffmpeg). The simulation step's own time is shown for scale.
+for the faster box filter, and the time to hand a frame to the MP4 encoder (libx264 in imageio-ffmpeg's
+ffmpeg, a separate process whose own time is not counted). The simulation step's own time is
+shown for scale. Medians of the CPU time of this process (what the drawing costs) and of the wall
+time (which grows when the machine is shared).
 """
 
 from __future__ import annotations
@@ -38,18 +40,21 @@ CONFIGS = {
 }
 
 
-def _times(fn, repeats: int) -> list[float]:
+def _times(fn, repeats: int) -> tuple[list[float], list[float]]:
+    """Per-call CPU time of this process and wall time (s)."""
     fn()
-    out = []
+    cpu, wall = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        c, t = time.process_time(), time.perf_counter()
         fn()
-        out.append(time.perf_counter() - t)
-    return out
+        cpu.append(time.process_time() - c)
+        wall.append(time.perf_counter() - t)
+    return cpu, wall
 
 
-def _fmt(ts: list[float]) -> str:
-    return f"{statistics.median(ts) * 1e3:7.1f} ms ({min(ts) * 1e3:.1f}..{max(ts) * 1e3:.1f})"
+def _fmt(ts: tuple[list[float], list[float]]) -> str:
+    cpu, wall = ts
+    return f"{statistics.median(cpu) * 1e3:6.1f} ms cpu, {statistics.median(wall) * 1e3:6.1f} ms wall"
 
 
 def main(argv=None) -> int:
@@ -61,17 +66,20 @@ def main(argv=None) -> int:
     repeats = 5 if args.quick else args.repeats
     print(f"# render cost, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"{'configuration':32s} {'frame':>11s} {'lanczos (default)':>26s} {'box':>26s} {'mp4 encode':>24s} "
-          f"{'env step':>24s}")
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'configuration':32s} {'frame':>11s} {'lanczos (default)':>30s} {'box':>30s} {'mp4 append':>30s} "
+          f"{'env step (apf policy)':>30s}")
     for label, (scenario, overrides) in CONFIGS.items():
         env = formation_env.parallel_env(scenario, render_mode="rgb_array", **overrides)
         policy = make_policy("apf", env)
         obs, _ = env.reset(seed=0)
-        steps = []
+        cpu, wall = [], []
         for _ in range(args.steps):
-            t = time.perf_counter()
+            c, t = time.process_time(), time.perf_counter()
             obs, *_ = env.step(policy(obs))
-            steps.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+            wall.append(time.perf_counter() - t)
+        steps = (cpu[len(cpu) // 2:], wall[len(wall) // 2:])
         lanczos = _times(env.render, repeats)
         env.render_options = RenderOptions(resample="box")
         box = _times(env.render, repeats)
@@ -84,8 +92,8 @@ def main(argv=None) -> int:
                 enc = _fmt(_times(lambda: w.append(frame), repeats))
                 w.close()
         h, wd, _ = frame.shape
-        print(f"{label:32s} {f'{wd}x{h}':>11s} {_fmt(lanczos):>26s} {_fmt(box):>26s} {enc:>24s} "
-              f"{_fmt(steps[len(steps) // 2:]):>24s}")
+        print(f"{label:32s} {f'{wd}x{h}':>11s} {_fmt(lanczos):>30s} {_fmt(box):>30s} {enc:>30s} "
+              f"{_fmt(steps):>24s}")
     return 0
 
 

@@ -81,3 +81,8 @@ def test_reproduce_paper_writes_figures_and_summary(tmp_path):
     assert summary["fig10"]["episodes_without_collision"] == 3
     assert json.loads((tmp_path / "summary.json").read_text())["fig10"]["max_reform_error"] < 0.1
     assert "Fig. 10" in (tmp_path / "summary.md").read_text()
+    import imageio.v2 as imageio  # the video of Fig. 10's first seed (make demo), at twice real time
+
+    with imageio.get_reader(summary["fig10"]["video"]) as r:
+        assert summary["fig10"]["video"].endswith("fig10_paper_obstacle_apf.mp4")
+        assert r.count_frames() == 351 and r.get_meta_data()["fps"] == 20.0
