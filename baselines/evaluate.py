@@ -181,10 +181,14 @@ def config_for(policy_name: str, scenario: str, **overrides: Any) -> FormationCo
     return make_config(scenario, **overrides)
 
 
+def policy_stem(policy_name: str) -> str:
+    """A policy's name for file names and titles: the name, or a saved model's file name without .zip."""
+    return os.path.splitext(os.path.basename(policy_name))[0] if policy_name.endswith(".zip") else policy_name
+
+
 def video_name(policy_name: str, scenario: str, seed: int) -> str:
     """The file name (no folder, no suffix) of an episode's video."""
-    stem = os.path.splitext(os.path.basename(policy_name))[0] if policy_name.endswith(".zip") else policy_name
-    return f"{stem}_{scenario}_seed{seed}"
+    return f"{policy_stem(policy_name)}_{scenario}_seed{seed}"
 
 
 def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, progress: bool = False,
@@ -204,6 +208,10 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
         os.makedirs(video_dir, exist_ok=True)
         writers = {s: VideoWriter(os.path.join(video_dir, video_name(policy_name, scenario, s) + ".mp4"),
                                   1.0 / cfg.agent_dt) for s in range(seed, seed + min(video_episodes, episodes))}
+        if render_options is None:
+            from formation_env.render import RenderOptions
+
+            render_options = RenderOptions(title=f"{policy_stem(policy_name)} on {scenario}")
         recorder = EpisodeRecorder(writers, render_options)
     eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder)
     out = {"policy": policy_name, "scenario": scenario, "episodes_run": episodes, "seed": seed,

@@ -417,7 +417,7 @@ def _draw_side(d, p: _Painter, scene: Scene, o: RenderOptions, colors, alive, tr
         _, zt = p.xz(0.0, p.z1)
         _, zb = p.xz(0.0, p.z0)
         d.rectangle((x0, zt, x1, zb), fill=_lighter(o.obstacle, 0.55))
-    gx0, gz = p.xz(p.x0, p.z0)
+    _, gz = p.xz(p.x0, p.z0)
     d.line([(0, gz), (p.W * ss, gz)], fill=(120, 100, 80), width=2 * ss)
     _, az = p.xz(0.0, scene.altitude)
     for k in range(0, p.W * ss, 12 * ss):
@@ -619,6 +619,8 @@ class VideoWriter:
         check_video_path(path)
         if not (isinstance(fps, (int, float, np.floating, np.integer)) and math.isfinite(fps) and 0 < fps <= 240):
             raise ValueError(f"fps = {fps!r} is invalid; valid: a number in (0, 240]")
+        if not 0 <= quality <= 10:
+            raise ValueError(f"quality = {quality!r} is invalid; valid: a number from 0 to 10 (imageio's scale)")
         if not 2 <= int(gif_colors) <= 255:
             raise ValueError(f"gif_colors = {gif_colors!r} is invalid; valid: an integer from 2 to 255")
         self.fps = float(fps)
@@ -848,7 +850,12 @@ def record_episode(env, policy: Callable[[Any], Any], path: str, seed: int | Non
     writer = VideoWriter(path, fps)
     try:
         parallel = hasattr(env, "possible_agents")
-        obs, _ = env.reset(seed=seed)
+        first = env.reset(seed=seed)
+        if not (isinstance(first, tuple) and len(first) == 2) or (parallel and not isinstance(first[0], dict)):
+            raise TypeError("record_episode takes a PettingZoo ParallelEnv or a Gymnasium env (reset returning "
+                            f"(observations, infos)); got {type(env).__name__}, whose reset returned "
+                            f"{type(first).__name__}")
+        obs = first[0]
         writer.append(env.render())
         for _ in range(int(cap)):
             if parallel:

@@ -335,3 +335,9 @@ def test_compare_cli_rejects_bad_arguments(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cmp.main(["--policies", "apf,pd", "--out", str(tmp_path / "x.avi")])
     assert "must end in .gif or .mp4" in capsys.readouterr().err
+
+
+def test_record_episode_rejects_an_aec_env(tmp_path):
+    env = formation_env.env("paper_obstacle", render_mode="rgb_array", render_options=SMALL)
+    with pytest.raises(TypeError, match="takes a PettingZoo ParallelEnv or a Gymnasium env"):
+        R.record_episode(env, lambda o: o, str(tmp_path / "x.mp4"), seed=0)
