@@ -8,7 +8,7 @@ OUT     ?= results/paper
 .PHONY: demo test check install bench reference clean help
 
 help:
-	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
+	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures and a video of Fig. 10 to $(OUT)"
 	@echo "make test   - set up $(VENV), run the static checks (make check) and the whole test suite"
 	@echo "make check  - the layering contract (import-linter), ruff lint and format, mypy"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
@@ -21,7 +21,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,dev]"
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev]"
 	$(BIN)/python -m formation_env.warmup
 	touch $(STAMP)
 
