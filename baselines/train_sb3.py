@@ -1,6 +1,7 @@
 """Train a shared-parameter SB3 policy (PPO or SAC) on formation_env.
 
     python -m baselines.train_sb3 --algo ppo --scenario train_traps --timesteps 3000000 --out runs/ppo
+    python -m baselines.train_sb3 --resume runs/ppo        # continue a run that was stopped
 
 One policy drives every quadrotor (``formation_env.sb3.make_vec_env``: a slot per environment and
 agent), on observations and rewards normalised by SB3's ``VecNormalize``. Writes to ``--out``:
@@ -12,22 +13,38 @@ policy flies ``--eval-episodes`` episodes of each ``--eval-scenarios`` on valida
 ``baselines.evaluate``; the best model by validation score (mean success minus a tenth of the
 mean number of collided agents) is kept as ``best_model.zip``. Same seed, same machine, same
 thread count: the same curve.
+
+Every ``--checkpoint-every`` steps (at the end of a rollout) a checkpoint
+``checkpoints/step_NNNNNNNNNNNN.ckpt`` holds everything the run needs to go on: the model with its
+optimiser state, the ``VecNormalize`` statistics, the environments mid-episode, the random
+generators, the evaluation history and best-so-far model, the run's settings (and, for SAC, the
+replay buffer). ``--resume DIR`` continues from the newest one that loads, to the planned
+``--timesteps``, with the same curve as a run never stopped (``docs/training.md``). Every file
+is written atomically (a temporary file, fsync, rename).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import math
 import os
+import pickle
+import random
+import re
 import subprocess
 import sys
 import time
-from typing import Any, Sequence
+import zipfile
+import zlib
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from baselines.atomic import atomic_write
 from baselines.evaluate import json_safe, run_episodes, summarize
-from baselines.sb3_policy import norm_path
+from baselines.sb3_policy import norm_path, save_model, write_meta
 from formation_env.config import make_config, to_dict
 from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
 
@@ -42,6 +59,189 @@ DEFAULTS = {
 # all of them (two neighbour slots: the 3-agent layout; the larger formations see their nearest two).
 ENV_DEFAULTS = dict(action_type="apf_residual", num_neighbors=2, residual_safety=True)
 
+CHECKPOINT_DIR = "checkpoints"
+CHECKPOINT_FORMAT = 1
+_CHECKPOINT_NAME = re.compile(r"^step_(\d{12})\.ckpt$")
+_CHECKPOINT_MEMBERS = ("state.json", "model.zip", "env.pkl", "rng.pkl")
+
+
+# ----------------------------------------------------------------- settings and their checks
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_num(v: Any) -> bool:
+    return (_is_int(v) or isinstance(v, (float, np.floating))) and math.isfinite(float(v))
+
+
+def _int_rule(lo: int, also: tuple = ()) -> tuple[Callable[[Any], bool], str]:
+    extra = "".join(f" or {a}" for a in also)
+    return (lambda v: _is_int(v) and (v >= lo or v in also)), f"an integer >= {lo}{extra}"
+
+
+def _num_rule(lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+              none: bool = False) -> tuple[Callable[[Any], bool], str]:
+    def ok(v: Any) -> bool:
+        if v is None:
+            return none
+        if not _is_num(v):
+            return False
+        return (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+
+    if lo is not None and hi is not None:
+        text = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    elif lo is not None:
+        text = f"a number {'>' if lo_open else '>='} {lo:g}"
+    else:
+        text = "a finite number"
+    return ok, text + (" or null" if none else "")
+
+
+_BOOL = ((lambda v: isinstance(v, bool)), "true or false")
+_DICT = ((lambda v: isinstance(v, dict)), "a JSON object")
+
+
+def _net_arch_ok(v: Any, heads: tuple[str, ...]) -> bool:
+    def layers(x: Any) -> bool:
+        return isinstance(x, list) and all(_is_int(n) and n >= 1 for n in x)
+
+    return layers(v) or (isinstance(v, dict) and set(v) <= set(heads) and all(layers(x) for x in v.values()))
+
+
+def _ent_coef_ok(v: Any) -> bool:
+    if isinstance(v, str):
+        return v == "auto" or (v.startswith("auto_") and _num_rule(0, lo_open=True)[0](_float_or_none(v[5:])))
+    return _num_rule(0, lo_open=True)[0](v)
+
+
+def _float_or_none(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+# What --hyper may set, per algorithm: the constructor arguments JSON can express.
+_COMMON_HYPER = {
+    "learning_rate": _num_rule(0, lo_open=True),
+    "gamma": _num_rule(0, 1, lo_open=True),
+    "use_sde": _BOOL,
+    "sde_sample_freq": _int_rule(-1),
+    "stats_window_size": _int_rule(1),
+    "policy_kwargs": _DICT,
+}
+HYPER_RULES = {
+    "ppo": {**_COMMON_HYPER, "n_steps": _int_rule(1), "batch_size": _int_rule(2), "n_epochs": _int_rule(1),
+            "gae_lambda": _num_rule(0, 1), "clip_range": _num_rule(0, lo_open=True),
+            "clip_range_vf": _num_rule(0, lo_open=True, none=True), "normalize_advantage": _BOOL,
+            "ent_coef": _num_rule(0), "vf_coef": _num_rule(0), "max_grad_norm": _num_rule(0, lo_open=True),
+            "target_kl": _num_rule(0, lo_open=True, none=True)},
+    "sac": {**_COMMON_HYPER, "buffer_size": _int_rule(1), "learning_starts": _int_rule(0), "batch_size": _int_rule(1),
+            "tau": _num_rule(0, 1, lo_open=True), "train_freq": _int_rule(1), "gradient_steps": _int_rule(1, (-1,)),
+            "ent_coef": (_ent_coef_ok, "a number > 0, 'auto' or 'auto_X' with X > 0"),
+            "target_update_interval": _int_rule(1),
+            "target_entropy": ((lambda v: v == "auto" or _is_num(v)), "'auto' or a finite number"),
+            "use_sde_at_warmup": _BOOL},
+}
+_COMMON_POLICY = {"log_std_init": _num_rule(), "use_expln": _BOOL, "share_features_extractor": _BOOL,
+                  "optimizer_kwargs": _DICT, "normalize_images": _BOOL}
+POLICY_RULES = {
+    "ppo": {**_COMMON_POLICY, "ortho_init": _BOOL, "full_std": _BOOL, "squash_output": _BOOL,
+            "net_arch": ((lambda v: _net_arch_ok(v, ("pi", "vf"))),
+                         "a list of layer sizes (integers >= 1) or {\"pi\": [...], \"vf\": [...]}")},
+    "sac": {**_COMMON_POLICY, "clip_mean": _num_rule(0, lo_open=True), "n_critics": _int_rule(1),
+            "net_arch": ((lambda v: _net_arch_ok(v, ("pi", "qf"))),
+                         "a list of layer sizes (integers >= 1) or {\"pi\": [...], \"qf\": [...]}")},
+}
+
+
+def check_hyper(algo: str, hyper: dict[str, Any]) -> None:
+    """Raise ValueError naming the first ``hyper`` entry the algorithm does not take or cannot use."""
+    rules = HYPER_RULES[algo]
+    for key, value in hyper.items():
+        if key not in rules:
+            raise ValueError(f"--hyper: unknown key {key!r} for {algo}; valid: {sorted(rules)}")
+        ok, text = rules[key]
+        if not ok(value):
+            raise ValueError(f"--hyper {key}={json.dumps(value)}: must be {text}")
+    for key, value in hyper.get("policy_kwargs", {}).items():
+        prules = POLICY_RULES[algo]
+        if key not in prules:
+            raise ValueError(f"--hyper policy_kwargs: unknown key {key!r} for {algo} (or not settable from JSON); "
+                             f"valid: {sorted(prules)}")
+        ok, text = prules[key]
+        if not ok(value):
+            raise ValueError(f"--hyper policy_kwargs.{key}={json.dumps(value)}: must be {text}")
+
+
+def check_out(out: str) -> None:
+    """Raise ValueError if ``out`` cannot be a directory this process writes to."""
+    if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
+        raise ValueError(f"--out {out!r}: must be a directory path")
+    path = os.path.abspath(os.fspath(out))
+    probe = path
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        what = "is" if probe == path else f"is under {probe!r}, which is"
+        raise ValueError(f"--out {out!r}: {what} a file, not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out!r}: {probe!r} is not writable")
+
+
+def make_settings(algo: str, scenario: str, timesteps: int, num_envs: int = 32, seed: int = 0, eval_every: int = 0,
+                  eval_episodes: int = 20, eval_scenarios: Sequence[str] = (), checkpoint_every: int = 0,
+                  threads: int = 1, env_overrides: dict | None = None, hyper: dict | None = None,
+                  command: str = "", reward: dict | None = None, max_minutes: float = 0.0) -> dict[str, Any]:
+    """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked."""
+    settings = dict(algo=algo, scenario=scenario, timesteps=timesteps, num_envs=num_envs, seed=seed,
+                    eval_every=eval_every, eval_episodes=eval_episodes, eval_scenarios=list(eval_scenarios),
+                    checkpoint_every=checkpoint_every, threads=threads, max_minutes=max_minutes,
+                    env_overrides=dict(env_overrides or {}), hyper=dict(hyper or {}), reward=dict(reward or {}),
+                    command=command)
+    check_settings(settings)
+    return json.loads(json.dumps(settings))  # as a checkpoint gives them back: lists, plain numbers
+
+
+def check_settings(s: dict[str, Any]) -> None:
+    """Raise ValueError naming the first setting (by its CLI flag), its value and what is valid."""
+    if s["algo"] not in DEFAULTS:
+        raise ValueError(f"--algo {s['algo']!r}: unknown; valid: {sorted(DEFAULTS)}")
+    for name in [s["scenario"], *s["eval_scenarios"]]:
+        if name not in scenario_names():
+            flag = "--scenario" if name == s["scenario"] else "--eval-scenarios"
+            raise ValueError(f"{flag} {name!r}: unknown scenario; valid: {scenario_names()}")
+    for key, lo in (("timesteps", 1), ("num_envs", 1), ("eval_every", 0), ("eval_episodes", 1),
+                    ("checkpoint_every", 0), ("threads", 1), ("seed", 0)):
+        v = s[key]
+        if not _is_int(v) or v < lo or (key == "seed" and v >= 2**31):
+            rng = "an integer in [0, 2**31)" if key == "seed" else f"an integer >= {lo}"
+            zero = {"eval_every": " (0: no evaluation during training)",
+                    "checkpoint_every": " (0: no checkpoints)"}.get(key, "")
+            raise ValueError(f"--{key.replace('_', '-')} {v!r}: must be {rng}{zero}")
+    if not _is_num(s["max_minutes"]) or s["max_minutes"] < 0:
+        raise ValueError(f"--max-minutes {s['max_minutes']!r}: must be a number >= 0 (0: no limit)")
+    for key, flag in (("env_overrides", "--env"), ("hyper", "--hyper"), ("reward", "--reward")):
+        if not isinstance(s[key], dict):
+            raise ValueError(f"{flag} {s[key]!r}: must be a JSON object")
+    check_hyper(s["algo"], s["hyper"])
+    for k, v in s["reward"].items():
+        if not _is_num(v):
+            raise ValueError(f"--reward {k}={v!r}: must be a finite number")
+    env = {**ENV_DEFAULTS, **s["env_overrides"]}
+    try:
+        json.dumps(env)
+    except TypeError as e:
+        raise ValueError(f"--env {s['env_overrides']!r}: must be JSON values ({e})") from None
+    checks = [("--env", s["env_overrides"], name, env) for name in dict.fromkeys([s["scenario"], *s["eval_scenarios"]])]
+    if s["reward"]:
+        checks.append(("--reward", s["reward"], s["scenario"], {**env, "reward": s["reward"]}))
+    for flag, given, name, config in checks:
+        try:
+            make_config(name, **config)
+        except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as e:
+            raise ValueError(f"{flag} {json.dumps(given)} (on {name}): {e}") from None
+
 
 def git_commit() -> str:
     try:
@@ -51,71 +251,245 @@ def git_commit() -> str:
         return "unknown"
 
 
-def save_model(model, venv, path: str) -> None:
-    """The model and, beside it, the observation statistics of its VecNormalize."""
-    model.save(path)
-    np.savez(norm_path(path), mean=venv.obs_rms.mean, var=venv.obs_rms.var)
+# ----------------------------------------------------------------------------- checkpoints
+class CheckpointError(ValueError):
+    """A checkpoint file that does not load (truncated, corrupt, or not a checkpoint)."""
 
 
-def make_callbacks(out: str, eval_every: int, eval_episodes: int, eval_scenarios: Sequence[str],
-                   env_settings: dict[str, Any], checkpoint_every: int, num_slots: int, history: list, venv,
-                   max_seconds: float = 0.0):
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+def checkpoint_path(out: str, steps: int) -> str:
+    return os.path.join(out, CHECKPOINT_DIR, f"step_{steps:012d}.ckpt")
+
+
+def list_checkpoints(out: str) -> list[str]:
+    """The checkpoint files of a run, newest first (temporary files of interrupted saves left out)."""
+    names = [n for n in os.listdir(os.path.join(out, CHECKPOINT_DIR))] if os.path.isdir(
+        os.path.join(out, CHECKPOINT_DIR)) else []
+    return [os.path.join(out, CHECKPOINT_DIR, n) for n in sorted(n for n in names if _CHECKPOINT_NAME.match(n))][::-1]
+
+
+def read_checkpoint(path: str) -> dict[str, Any]:
+    """The ``state.json`` of a checkpoint after checking the whole file; raises CheckpointError."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+            if bad is not None:
+                raise CheckpointError(f"{path}: member {bad!r} fails its CRC check")
+            missing = [m for m in _CHECKPOINT_MEMBERS if m not in z.namelist()]
+            if missing:
+                raise CheckpointError(f"{path}: not a checkpoint (no {missing})")
+            state = json.loads(z.read("state.json").decode("utf-8"))
+    except CheckpointError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
+        raise CheckpointError(f"{path}: not a readable checkpoint, truncated or corrupt ({type(e).__name__}: {e})") \
+            from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: checkpoint format {state.get('format') if isinstance(state, dict) else None!r};"
+                              f" this version reads format {CHECKPOINT_FORMAT}")
+    return state
+
+
+def latest_checkpoint(out: str) -> tuple[str, dict[str, Any]]:
+    """The newest checkpoint of the run in ``out`` that loads, skipping broken ones (with a line on stderr)."""
+    for path in list_checkpoints(out):
+        try:
+            return path, read_checkpoint(path)
+        except CheckpointError as e:
+            print(f"skipping {e}", file=sys.stderr, flush=True)
+    raise ValueError(f"--resume {out!r}: no checkpoint that loads in {os.path.join(out, CHECKPOINT_DIR)!r} "
+                     "(checkpoints are written every --checkpoint-every steps; 0 writes none)")
+
+
+class _Run:
+    """What a run carries from one checkpoint to the next besides the model and the envs."""
+
+    def __init__(self, settings: dict[str, Any], out: str, state: dict[str, Any] | None = None):
+        state = state or {}
+        self.settings, self.out = settings, out
+        self.history: list[dict[str, Any]] = state.get("history", [])
+        self.best = state["best_score"] if state.get("best_score") is not None else -np.inf
+        self.next_eval: int = state.get("next_eval", settings["eval_every"])
+        self.seconds_before: float = state.get("training_seconds", 0.0)
+        self.sessions: list[dict[str, Any]] = state.get("sessions", [])
+        self.last_checkpoint = int(state.get("num_timesteps", 0))
+        self.t0 = time.perf_counter()
+        self.cfg = make_config(settings["scenario"], **{**ENV_DEFAULTS, **settings["env_overrides"]})
+
+    def seconds(self) -> float:
+        return self.seconds_before + time.perf_counter() - self.t0
+
+    def env(self) -> dict[str, Any]:
+        """The settings the model's spaces depend on, as ``baselines.evaluate`` applies them."""
+        keys = {**ENV_DEFAULTS, **self.settings["env_overrides"]}
+        return {k: v for k, v in to_dict(self.cfg).items() if k in keys or k in ("ctrl_dt", "sim_dt")}
+
+    def meta(self, model, venv) -> dict[str, Any]:
+        s = self.settings
+        return json_safe({
+            "algo": s["algo"], "scenario": s["scenario"], "timesteps": int(model.num_timesteps), "seed": s["seed"],
+            "num_envs": s["num_envs"], "slots": venv.num_envs, "threads": s["threads"],
+            "training_seconds": self.seconds(), "max_minutes": s["max_minutes"], "env": self.env(),
+            "hyperparameters": hyperparameters(s["algo"], s["hyper"]), "training_reward": s["reward"],
+            "config": to_dict(self.cfg), "command": s["command"], "commit": self.sessions[0]["commit"],
+            "sessions": self.sessions, "eval_history": self.history,
+        })
+
+    def partial_meta(self) -> dict[str, Any]:
+        """The JSON of ``best_model.zip`` while the run goes on (the full one is written at its end)."""
+        return json_safe({"algo": self.settings["algo"], "env": self.env(), "eval_history": self.history})
+
+
+def write_checkpoint(run: _Run, model, venv, complete: bool = False) -> str:
+    """Everything the run needs to go on, in one zip written atomically."""
+    import torch
+
+    steps = int(model.num_timesteps)
+    state = {"format": CHECKPOINT_FORMAT, "num_timesteps": steps, "complete": complete, "settings": run.settings,
+             "history": run.history, "best_score": run.best if np.isfinite(run.best) else None,
+             "next_eval": run.next_eval, "training_seconds": run.seconds(), "sessions": run.sessions}
+    buf = io.BytesIO()
+    model.save(buf)
+    monitor = venv.venv
+    envs = {"normalize": venv, "returns": venv.returns, "env": monitor.venv,
+            "monitor": {"episode_returns": monitor.episode_returns, "episode_lengths": monitor.episode_lengths,
+                        "episode_count": monitor.episode_count}}
+    rng = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
+           "action_space": model.action_space.np_random.bit_generator.state}
+
+    def write(f) -> None:
+        with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED) as z:
+            z.writestr("model.zip", buf.getvalue())
+            z.writestr("env.pkl", pickle.dumps(envs, protocol=pickle.HIGHEST_PROTOCOL))
+            z.writestr("rng.pkl", pickle.dumps(rng, protocol=pickle.HIGHEST_PROTOCOL))
+            for name in ("best_model.zip", "best_model.obs_norm.npz"):
+                if run.history and os.path.exists(os.path.join(run.out, name)):
+                    z.write(os.path.join(run.out, name), name)
+            if getattr(model, "replay_buffer", None) is not None:
+                with z.open("replay_buffer.pkl", "w", force_zip64=True) as rb:
+                    pickle.dump(model.replay_buffer, rb, protocol=pickle.HIGHEST_PROTOCOL)
+            z.writestr("state.json", json.dumps(json_safe(state), indent=1, allow_nan=False))
+
+    path = checkpoint_path(run.out, steps)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    atomic_write(path, write)
+    return path
+
+
+def _restore(path: str, run: _Run, cls, out: str):
+    """The model and the VecNormalize'd envs of a checkpoint, the random generators as they were."""
+    import torch
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    with zipfile.ZipFile(path) as z:
+        envs = pickle.loads(z.read("env.pkl"))
+        monitor = VecMonitor(envs["env"])
+        for k, v in envs["monitor"].items():
+            setattr(monitor, k, v)
+        venv = envs["normalize"]
+        venv.set_venv(monitor)
+        venv.returns = envs["returns"]
+        # Loaded without an env: SB3's load would otherwise reseed the envs (set_random_seed).
+        model = cls.load(io.BytesIO(z.read("model.zip")), env=None, device="cpu")
+        model.set_env(venv, force_reset=False)  # keep the observation the run stopped at
+        model.tensorboard_log = os.path.join(out, "tb")
+        if "replay_buffer.pkl" in z.namelist():
+            with z.open("replay_buffer.pkl") as rb:
+                model.replay_buffer = pickle.load(rb)
+        for name in ("best_model.zip", "best_model.obs_norm.npz"):  # the best model of this run's history
+            if name in z.namelist():
+                data = z.read(name)
+                atomic_write(os.path.join(out, name), lambda f, d=data: f.write(d))
+            elif os.path.exists(os.path.join(out, name)):  # saved after the checkpoint, on a lost stretch
+                os.remove(os.path.join(out, name))
+        rng = pickle.loads(z.read("rng.pkl"))
+    # After the load, which reseeds torch, numpy, random and the action space with the run's seed.
+    torch.set_rng_state(rng["torch"])
+    np.random.set_state(rng["numpy"])
+    random.setstate(rng["python"])
+    model.action_space.np_random.bit_generator.state = rng["action_space"]
+    if run.history:
+        best = max(run.history, key=lambda r: r["score"])
+        write_meta(os.path.join(out, "best_model.zip"), {**run.partial_meta(), "selected_at": best["timesteps"],
+                                                         "selected_score": best["score"]})
+    return model, venv
+
+
+def hyperparameters(algo: str, hyper: dict[str, Any]) -> dict[str, Any]:
+    params = {**DEFAULTS[algo], **hyper}
+    if "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
+        params["policy_kwargs"] = {**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]}
+    return params
+
+
+# -------------------------------------------------------------------------------- training
+def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: float = 0.0):
+    from stable_baselines3.common.callbacks import BaseCallback
 
     from baselines.sb3_policy import SB3Policy
+
+    s = run.settings
+    eval_every, eval_episodes, eval_scenarios = s["eval_every"], s["eval_episodes"], s["eval_scenarios"]
+    every = s["checkpoint_every"]
 
     class EvalMetrics(BaseCallback):
         """The metrics of baselines.evaluate on evaluation seeds, into TensorBoard and the history."""
 
-        def __init__(self):
-            super().__init__()
-            self.next_eval = eval_every
-            self.best = -np.inf
-
         def _on_step(self) -> bool:
-            if eval_every and self.num_timesteps >= self.next_eval:
-                self.next_eval += eval_every
+            if eval_every and self.num_timesteps >= run.next_eval:
+                run.next_eval += eval_every
                 self.evaluate()
             return True
 
         def evaluate(self):
-            row: dict[str, Any] = {"timesteps": int(self.num_timesteps)}
+            row: dict[str, Any] = {"timesteps": int(self.model.num_timesteps)}
             for scen in eval_scenarios:
-                cfg = make_config(scen, **env_settings)
+                cfg = model_cfgs[scen]
                 policy = SB3Policy(self.model, cfg, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
                 eps = run_episodes(policy, cfg, range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + eval_episodes))
-                s = summarize(eps)
-                row[scen] = {k: s[k]["mean"] for k in ("success", "agents_collided", "formation_rmse",
-                                                      "final_formation_error", "return")}
+                summ = summarize(eps)
+                row[scen] = {k: summ[k]["mean"] for k in ("success", "agents_collided", "formation_rmse",
+                                                         "final_formation_error", "return")}
                 for k, v in row[scen].items():
                     if np.isfinite(v):
                         self.logger.record(f"eval_{scen}/{k}", v)
-            row["score"] = float(np.mean([row[s]["success"] - 0.1 * row[s]["agents_collided"] for s in eval_scenarios]))
-            history.append(row)
-            if row["score"] > self.best:
-                self.best = row["score"]
-                save_model(self.model, venv, os.path.join(out, "best_model.zip"))
+            row["score"] = float(np.mean([row[c]["success"] - 0.1 * row[c]["agents_collided"] for c in eval_scenarios]))
+            run.history.append(json_safe(row))
+            if row["score"] > run.best:
+                run.best = row["score"]
+                save_model(self.model, os.path.join(run.out, "best_model.zip"),
+                           {**run.partial_meta(), "selected_at": row["timesteps"], "selected_score": row["score"]},
+                           obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
             print("eval @ {:,}: ".format(row["timesteps"]) + "; ".join(
-                f"{s} success {row[s]['success']:.2f} collided {row[s]['agents_collided']:.2f}" for s in eval_scenarios),
+                f"{c} success {row[c]['success']:.2f} collided {row[c]['agents_collided']:.2f}" for c in eval_scenarios),
                 file=sys.stderr, flush=True)
+
+    class Checkpoints(BaseCallback):
+        """A checkpoint at the start of the first rollout past each multiple of ``checkpoint_every``.
+
+        At a rollout's start the last update is done and nothing of the next is collected: a run
+        resumed there steps on exactly as the uninterrupted one.
+        """
+
+        def _on_rollout_start(self) -> None:
+            steps = self.model.num_timesteps
+            if steps // every > run.last_checkpoint // every:
+                run.last_checkpoint = steps
+                write_checkpoint(run, self.model, venv)
+
+        def _on_step(self) -> bool:
+            return True
 
     class WallClock(BaseCallback):
         """Stops training once ``max_seconds`` of wall time have passed (the model is still saved)."""
 
-        def __init__(self, max_seconds: float):
-            super().__init__()
-            self.max_seconds = max_seconds
-            self.t0 = time.perf_counter()
-
         def _on_step(self) -> bool:
-            return time.perf_counter() - self.t0 < self.max_seconds
+            return run.seconds() < max_seconds
 
-    cbs = [EvalMetrics()]
+    cbs: list = [EvalMetrics()]
     if max_seconds:
-        cbs.append(WallClock(max_seconds))
-    if checkpoint_every:
-        cbs.append(CheckpointCallback(save_freq=max(checkpoint_every // num_slots, 1),
-                                      save_path=os.path.join(out, "checkpoints"), name_prefix="model"))
+        cbs.append(WallClock())
+    if every:
+        cbs.append(Checkpoints())
     return cbs
 
 
@@ -124,64 +498,103 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
           checkpoint_every: int = 0, threads: int = 1, progress: bool = True, env_overrides: dict | None = None,
           hyper: dict | None = None, command: str = "", reward: dict | None = None,
           max_minutes: float = 0.0) -> dict[str, Any]:
+    """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values only."""
+    settings = make_settings(algo, scenario, timesteps, num_envs, seed, eval_every, eval_episodes, eval_scenarios,
+                             checkpoint_every, threads, env_overrides, hyper, command, reward, max_minutes)
+    check_out(out)
+    if list_checkpoints(out):
+        raise ValueError(f"--out {out!r}: holds the checkpoints of an earlier run; continue it with --resume "
+                         f"{out}, or choose another --out")
+    return _train(settings, out, progress, None)
+
+
+def resume(out: str, progress: bool = True) -> dict[str, Any]:
+    """Continue the run in ``out`` from its newest checkpoint that loads, to its planned timesteps."""
+    path, state = latest_checkpoint(out)
+    if state["complete"]:
+        print(f"{out}: the run is complete ({state['num_timesteps']:,} steps); nothing to resume", file=sys.stderr)
+        with open(os.path.join(out, "model.json")) as f:
+            return json.load(f)
+    print(f"resuming {out} from {os.path.basename(path)} ({state['num_timesteps']:,} steps)", file=sys.stderr)
+    return _train(state["settings"], out, progress, (path, state))
+
+
+def _train(settings: dict[str, Any], out: str, progress: bool,
+           checkpoint: tuple[str, dict[str, Any]] | None) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from formation_env.sb3 import make_vec_env
 
-    if algo not in DEFAULTS:
-        raise ValueError(f"unknown algo {algo!r}; valid: {sorted(DEFAULTS)}")
-    torch.set_num_threads(threads)
+    s = settings
+    torch.set_num_threads(s["threads"])
     os.makedirs(out, exist_ok=True)
-    env_settings = {**ENV_DEFAULTS, **(env_overrides or {})}
-    cfg = make_config(scenario, **env_settings)
+    env_settings = {**ENV_DEFAULTS, **s["env_overrides"]}
+    eval_cfgs = {scen: make_config(scen, **env_settings) for scen in s["eval_scenarios"]}
     # Training may shape the reward; evaluation always scores with the env's default reward.
-    train_settings = {**env_settings, **({"reward": reward} if reward else {})}
-    params = {**DEFAULTS[algo], **(hyper or {})}
-    if hyper and "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
-        params["policy_kwargs"] = {**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]}
-    venv = VecNormalize(VecMonitor(make_vec_env(num_envs, scenario, **train_settings)), gamma=params["gamma"])
-    venv.seed(seed)
-    cls = {"ppo": PPO, "sac": SAC}[algo]
-    model = cls("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, tensorboard_log=os.path.join(out, "tb"), **params)
-    history: list = []
-    cbs = make_callbacks(out, eval_every, eval_episodes, eval_scenarios, env_settings, checkpoint_every,
-                         venv.num_envs, history, venv, 60.0 * max_minutes)
-    commit = git_commit()  # the code this run starts from
-    t0 = time.perf_counter()
-    model.learn(timesteps, callback=cbs, progress_bar=progress, tb_log_name=algo)
-    wall = time.perf_counter() - t0
-    if eval_scenarios:
+    train_settings = {**env_settings, **({"reward": s["reward"]} if s["reward"] else {})}
+    params = hyperparameters(s["algo"], s["hyper"])
+    cls = {"ppo": PPO, "sac": SAC}[s["algo"]]
+    run = _Run(s, out, checkpoint[1] if checkpoint else None)
+    run.sessions.append({"from_timesteps": checkpoint[1]["num_timesteps"] if checkpoint else 0,
+                         "commit": git_commit()})  # the code this session runs
+    if checkpoint is None:
+        venv = VecNormalize(VecMonitor(make_vec_env(s["num_envs"], s["scenario"], **train_settings)),
+                            gamma=params["gamma"])
+        venv.seed(s["seed"])
+        model = cls("MlpPolicy", venv, seed=s["seed"], device="cpu", verbose=0,
+                    tensorboard_log=os.path.join(out, "tb"), **params)
+    else:
+        model, venv = _restore(checkpoint[0], run, cls, out)
+    max_seconds = 60.0 * s["max_minutes"]
+    cbs = make_callbacks(run, eval_cfgs, venv, max_seconds)
+    remaining = s["timesteps"] - int(model.num_timesteps)
+    if remaining > 0 and not (max_seconds and run.seconds() >= max_seconds):
+        model.learn(remaining, callback=cbs, progress_bar=progress, tb_log_name=s["algo"],
+                    reset_num_timesteps=checkpoint is None)
+    else:  # nothing left to learn (a checkpoint past the wall-clock limit): the callback still evaluates
+        from stable_baselines3.common.logger import configure
+
+        model.set_logger(configure(None, []))
+        cbs[0].init_callback(model)
+    if s["eval_scenarios"]:
         cbs[0].evaluate()
     path = os.path.join(out, "model.zip")
-    save_model(model, venv, path)
-    meta = {
-        "algo": algo, "scenario": scenario, "timesteps": int(model.num_timesteps), "seed": seed, "num_envs": num_envs,
-        "slots": venv.num_envs, "threads": threads, "training_seconds": wall, "max_minutes": max_minutes,
-        "env": {k: v for k, v in to_dict(cfg).items() if k in env_settings or k in ("ctrl_dt", "sim_dt")},
-        "hyperparameters": params, "training_reward": reward or {}, "config": to_dict(cfg), "command": command,
-        "commit": commit,
-        "eval_history": history,
-    }
-    with open(os.path.join(out, "model.json"), "w") as f:
-        json.dump(json_safe(meta), f, indent=1)
-    if history:  # the best model by validation score, with its own JSON
-        best = max(history, key=lambda r: r["score"])
-        with open(os.path.join(out, "best_model.json"), "w") as f:
-            json.dump(json_safe({**meta, "selected_at": best["timesteps"], "selected_score": best["score"]}), f, indent=1)
-    print(f"saved {path} and model.json after {model.num_timesteps:,} steps in {wall / 60:.1f} min", file=sys.stderr)
+    meta = run.meta(model, venv)
+    save_model(model, path, meta, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
+    if run.history:  # the best model by validation score, with its own JSON
+        best = max(run.history, key=lambda r: r["score"])
+        write_meta(os.path.join(out, "best_model.zip"),
+                   {**meta, "selected_at": best["timesteps"], "selected_score": best["score"]})
+    if s["checkpoint_every"]:
+        write_checkpoint(run, model, venv, complete=True)
+    print(f"saved {path} and model.json after {model.num_timesteps:,} steps in {meta['training_seconds'] / 60:.1f} min",
+          file=sys.stderr)
     return meta
 
 
+# ------------------------------------------------------------------------------------ CLI
 def _json_object(ap: argparse.ArgumentParser, flag: str, text: str) -> dict:
     try:
         value = json.loads(text) if text else {}
     except json.JSONDecodeError as e:
-        ap.error(f"{flag} must be a JSON object: {e}")
+        ap.error(f"{flag} {text!r}: not valid JSON ({e}); give a JSON object, e.g. '{{\"key\": 1}}'")
     if not isinstance(value, dict):
-        ap.error(f"{flag} must be a JSON object, got {text!r}")
+        ap.error(f"{flag} {text!r}: must be a JSON object, e.g. '{{\"key\": 1}}'")
     return value
+
+
+# Flags whose value a resumed run takes from its checkpoint, and how to read that value there.
+_RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
+    "algo": lambda s: s["algo"], "scenario": lambda s: s["scenario"], "timesteps": lambda s: s["timesteps"],
+    "num_envs": lambda s: s["num_envs"], "seed": lambda s: s["seed"], "eval_every": lambda s: s["eval_every"],
+    "eval_episodes": lambda s: s["eval_episodes"], "eval_scenarios": lambda s: s["eval_scenarios"],
+    "checkpoint_every": lambda s: s["checkpoint_every"], "threads": lambda s: s["threads"],
+    "max_minutes": lambda s: s["max_minutes"], "reward": lambda s: s["reward"], "hyper": lambda s: s["hyper"],
+    "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],
+    "env": lambda s: {k: v for k, v in s["env_overrides"].items() if k != "action_type"},
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -193,6 +606,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--num-envs", type=int, default=32, help="formations stepped together (slots = envs x agents)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/train", help="output folder")
+    ap.add_argument("--resume", metavar="DIR", default="",
+                    help="continue the run in DIR from its newest checkpoint, with its settings")
     ap.add_argument("--action-type", default=ENV_DEFAULTS["action_type"],
                     help="apf_residual (default) | position | thrust_torque")
     ap.add_argument("--eval-every", type=int, default=500_000, help="steps between evaluations (0: none)")
@@ -210,17 +625,54 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--hyper", default="", metavar="JSON",
                     help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'')
     ap.add_argument("--no-progress", action="store_true")
-    args = ap.parse_args(argv)
-    scen = [s for s in args.eval_scenarios.split(",") if s]
-    for s in [args.scenario, *scen]:
-        if s not in scenario_names():
-            ap.error(f"unknown scenario {s!r}; valid: {scenario_names()}")
-    try:
-        reward = {k: float(v) for k, v in (kv.split("=") for kv in args.reward.split(",") if kv)}
-    except ValueError:
-        ap.error(f"--reward must be KEY=VALUE pairs separated by commas, got {args.reward!r}")
+    unset = object()
+    args = ap.parse_args(argv, namespace=argparse.Namespace(**{a.dest: unset for a in ap._actions if a.dest != "help"}))
+    given = {k for k, v in vars(args).items() if v is not unset}
+    for a in ap._actions:  # the defaults of the flags not given
+        if a.dest != "help" and getattr(args, a.dest) is unset:
+            setattr(args, a.dest, a.default)
+    scen = [x for x in args.eval_scenarios.split(",") if x]
+    reward: dict[str, float] = {}
+    for kv in (x for x in args.reward.split(",") if x):
+        key, eq, value = kv.partition("=")
+        number = _float_or_none(value) if eq else None
+        if not key or number is None or not math.isfinite(number):
+            ap.error(f"--reward {args.reward!r}: must be KEY=VALUE pairs separated by commas, VALUE a finite "
+                     f"number (bad pair {kv!r})")
+        reward[key] = number
     hyper, env = (_json_object(ap, flag, text) for flag, text in (("--hyper", args.hyper), ("--env", args.env)))
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
+    try:
+        settings = make_settings(args.algo, args.scenario, args.timesteps, args.num_envs, args.seed, args.eval_every,
+                                 args.eval_episodes, scen, args.checkpoint_every, args.threads,
+                                 {"action_type": args.action_type, **env}, hyper, command, reward, args.max_minutes)
+    except ValueError as e:
+        ap.error(str(e))
+    if args.resume:
+        if not os.path.isdir(args.resume):
+            ap.error(f"--resume {args.resume!r}: not a directory (give the --out of the run to continue)")
+        if "out" in given and os.path.realpath(args.out) != os.path.realpath(args.resume):
+            ap.error(f"--out {args.out!r} conflicts with --resume {args.resume!r}: a resumed run writes to its own "
+                     "directory (leave --out out)")
+        try:
+            _, state = latest_checkpoint(args.resume)
+        except ValueError as e:
+            ap.error(str(e))
+        for dest in sorted(given & set(_RESUMED_FLAGS)):
+            mine = {"env": {k: v for k, v in env.items() if k != "action_type"}, "eval_scenarios": scen,
+                    "reward": reward, "hyper": hyper}.get(dest, settings.get(dest))
+            if dest == "action_type":
+                mine = args.action_type
+            theirs = _RESUMED_FLAGS[dest](state["settings"])
+            if json.loads(json.dumps(mine)) != theirs:
+                flag = "--" + dest.replace("_", "-")
+                ap.error(f"{flag} {json.dumps(mine)} conflicts with the run in {args.resume!r}, which has "
+                         f"{json.dumps(theirs)}: a resumed run keeps its settings (leave {flag} out)")
+        try:
+            resume(args.resume, not args.no_progress)
+        except (TypeError, ValueError) as e:
+            ap.error(str(e))
+        return 0
     try:
         train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
               args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
