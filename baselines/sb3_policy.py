@@ -145,7 +145,11 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
     if held and meta["algo"] not in held:
         raise ModelFileError(f"{meta_path(model_path)}: names algo {meta['algo']!r} but {model_path} holds a "
                              f"{held[0].upper()} model")
+    norm = norm_path(model_path)
+    obs_norm = _check_obs_norm(norm, data.get("observation_space", {}).get("_shape")) if os.path.exists(norm) else None
     files = meta.get("files", {})
+    if not isinstance(files, dict):
+        raise ModelFileError(f"{meta_path(model_path)}: 'files' must be an object of digests, got {files!r}")
     for part, path in (("model", model_path), ("obs_norm", norm_path(model_path))):
         if part in files:
             if not os.path.isfile(path):
@@ -153,10 +157,10 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
             if _sha256(path) != files[part]:
                 raise ModelFileError(f"{path}: does not match the size and sha256 that {meta_path(model_path)} "
                                      "records (files of two different saves?)")
-    norm = norm_path(model_path)
-    if not os.path.exists(norm):
-        return meta, None
-    shape = data.get("observation_space", {}).get("_shape")
+    return meta, obs_norm
+
+
+def _check_obs_norm(norm: str, shape: Any) -> tuple[NDArray, NDArray]:
     try:
         with np.load(norm, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -171,7 +175,7 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
             raise ModelFileError(f"{norm}: {k} must be finite real numbers")
     if np.any(arrays["var"] < 0):
         raise ModelFileError(f"{norm}: var has negative entries")
-    return meta, (arrays["mean"], arrays["var"])
+    return arrays["mean"], arrays["var"]
 
 
 def load_model(model_path: str) -> tuple[Any, dict[str, Any], tuple[NDArray, NDArray] | None]:

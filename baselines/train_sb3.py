@@ -276,7 +276,7 @@ def read_checkpoint(path: str) -> dict[str, Any]:
                 raise CheckpointError(f"{path}: member {bad!r} fails its CRC check")
             missing = [m for m in _CHECKPOINT_MEMBERS if m not in z.namelist()]
             if missing:
-                raise CheckpointError(f"{path}: not a checkpoint (no {missing})")
+                raise CheckpointError(f"{path}: not a whole checkpoint, truncated or corrupt (no {missing})")
             state = json.loads(z.read("state.json").decode("utf-8"))
     except CheckpointError:
         raise

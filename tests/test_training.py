@@ -51,7 +51,7 @@ def test_cli_writes_model_config_checkpoints_and_logs(tmp_path):
     assert meta["algo"] == "sac" and meta["config"]["scenario"] == "paper_obstacle"
     assert meta["env"]["action_type"] == "apf_residual" and meta["command"].startswith("python -m baselines.train_sb3")
     assert len(meta["commit"]) >= 7 and meta["eval_history"]
-    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    assert list((out / "checkpoints").glob("step_*.ckpt"))
     best = json.loads((out / "best_model.json").read_text())
     assert (out / "best_model.zip").exists() and (out / "best_model.obs_norm.npz").exists()
     assert best["selected_score"] == max(r["score"] for r in meta["eval_history"])

@@ -1,0 +1,132 @@
+"""Resumable training: a run killed part-way continues from its last good checkpoint to the same end."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+
+import pytest
+import torch
+
+from baselines.sb3_policy import load_model
+from baselines.train_sb3 import list_checkpoints, main, read_checkpoint
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# 6 slots (2 formations of 3), rollouts of 96 transitions, 6-second episodes (short evaluations):
+# an evaluation at 402, a checkpoint at 672 (the first rollout start past 600), the end at 1,536.
+RUN = ["--algo", "ppo", "--scenario", "train_mix", "--timesteps", "1500", "--num-envs", "2", "--seed", "3",
+       "--eval-every", "400", "--eval-episodes", "2", "--eval-scenarios", "wall", "--checkpoint-every", "600",
+       "--env", '{"episode_seconds": 6}', "--hyper", '{"n_steps": 16, "batch_size": 96, "n_epochs": 2}',
+       "--no-progress"]
+
+
+def params(path):
+    return load_model(path)[0].policy.state_dict()
+
+
+def same_params(a, b):
+    pa, pb = params(a), params(b)
+    return pa.keys() == pb.keys() and all(torch.equal(pa[k], pb[k]) for k in pa)
+
+
+def kill_after_first_checkpoint(out, timeout=300.0):
+    """Start the run in a subprocess; SIGKILL it as soon as its first checkpoint is on disk."""
+    proc = subprocess.Popen([sys.executable, "-m", "baselines.train_sb3", *RUN, "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + timeout  # a cap against a hung test, not a speed assertion
+    try:
+        while not list_checkpoints(str(out)) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before its first checkpoint was seen"
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_end(tmp_path, capsys):
+    killed, whole = tmp_path / "killed", tmp_path / "whole"
+    kill_after_first_checkpoint(killed)
+    assert not (killed / "model.json").exists()  # stopped part-way
+    (first,) = list_checkpoints(str(killed))
+    before = read_checkpoint(first)
+    assert before["num_timesteps"] == 672 and [r["timesteps"] for r in before["history"]] == [402]
+    assert (killed / "best_model.zip").exists()
+
+    # A save killed mid-write leaves a temporary file; a copy cut short is not a checkpoint.
+    ckpts = killed / "checkpoints"
+    (ckpts / ".step_000000001000.ckpt.x1y2z3.tmp").write_bytes(b"PK\x03\x04 half a checkpoint")
+    data = open(first, "rb").read()
+    (ckpts / "step_000000000999.ckpt").write_bytes(data[: len(data) // 2])
+
+    capsys.readouterr()
+    assert main(["--resume", str(killed), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "skipping" in err and "step_000000000999.ckpt" in err and "truncated or corrupt" in err
+    assert "from step_000000000672.ckpt" in err
+
+    assert main([*RUN, "--out", str(whole)]) == 0
+    mk, mw = (json.loads((d / "model.json").read_text()) for d in (killed, whole))
+    assert mk["timesteps"] == mw["timesteps"] == 1536
+    assert mk["eval_history"][:1] == before["history"]
+    assert [r["timesteps"] for r in mk["eval_history"]] == [402, 804, 1200, 1536]
+    assert mk["eval_history"] == mw["eval_history"]
+    assert [s["from_timesteps"] for s in mk["sessions"]] == [0, 672]
+    assert same_params(killed / "model.zip", whole / "model.zip")  # the same run, to the bit
+    assert same_params(killed / "best_model.zip", whole / "best_model.zip")
+    assert json.loads((killed / "best_model.json").read_text())["selected_score"] == max(
+        r["score"] for r in mk["eval_history"])
+
+    # Settings come from the run: a flag that differs is refused, one that agrees is not.
+    with pytest.raises(SystemExit) as e:
+        main(["--resume", str(killed), "--timesteps", "3000", "--no-progress"])
+    assert e.value.code == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--timesteps 3000 conflicts" in line and "1500" in line
+    with pytest.raises(SystemExit):
+        main(["--resume", str(killed), "--hyper", '{"n_steps": 32}'])
+    assert "--hyper" in capsys.readouterr().err
+    assert main(["--resume", str(killed), "--timesteps", "1500", "--seed", "3", "--no-progress"]) == 0
+    assert "nothing to resume" in capsys.readouterr().err  # the run is complete
+    # A new run is not started over a run's checkpoints.
+    with pytest.raises(SystemExit):
+        main([*RUN, "--out", str(killed)])
+    assert "--resume" in capsys.readouterr().err.splitlines()[-1]
+
+
+def test_sac_resumes_with_its_replay_buffer(tmp_path):
+    """An off-policy run: the replay buffer and the random generators come back with the model."""
+    run = ["--algo", "sac", "--scenario", "paper_obstacle", "--timesteps", "480", "--num-envs", "1",
+           "--seed", "1", "--eval-every", "0", "--eval-scenarios", "", "--checkpoint-every", "150",
+           "--env", '{"episode_seconds": 6}', "--no-progress",
+           "--hyper", '{"learning_starts": 60, "buffer_size": 1000, "batch_size": 32}']
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*run, "--out", str(whole)]) == 0
+    steps = [read_checkpoint(p)["num_timesteps"] for p in list_checkpoints(str(whole))]
+    assert steps == [480, 450, 300, 150]
+    with zipfile.ZipFile(list_checkpoints(str(whole))[2]) as z:
+        assert "replay_buffer.pkl" in z.namelist()
+    # As if killed after the checkpoint at 300: that one and those before it are all that is left.
+    shutil.copytree(whole, cut)
+    for p in list_checkpoints(str(cut))[:2]:
+        os.remove(p)
+    os.remove(cut / "model.json")
+    assert main(["--resume", str(cut), "--no-progress"]) == 0
+    assert json.loads((cut / "model.json").read_text())["timesteps"] == 480
+    assert same_params(cut / "model.zip", whole / "model.zip")
+
+
+def test_resume_refuses_a_run_without_a_checkpoint_that_loads(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["--resume", str(tmp_path / "nowhere")])
+    assert "--resume" in capsys.readouterr().err
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "step_000000000096.ckpt").write_bytes(b"not a zip")
+    with pytest.raises(SystemExit) as e:
+        main(["--resume", str(tmp_path)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "skipping" in err and "no checkpoint that loads" in err and "Traceback" not in err
