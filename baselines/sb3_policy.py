@@ -140,7 +140,8 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
     except ModelFileError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
-        raise ModelFileError(f"{model_path}: not a readable zip, truncated or corrupt ({type(e).__name__}: {e})") from None
+        raise ModelFileError(f"{model_path}: not a readable zip, truncated or corrupt "
+                             f"({type(e).__name__}: {e})") from None
     held = [a for a, keys in _ALGO_MARKERS.items() if all(k in data for k in keys)]
     if held and meta["algo"] not in held:
         raise ModelFileError(f"{meta_path(model_path)}: names algo {meta['algo']!r} but {model_path} holds a "

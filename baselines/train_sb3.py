@@ -435,7 +435,7 @@ def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: flo
         """The metrics of baselines.evaluate on evaluation seeds, into TensorBoard and the history."""
 
         def _on_step(self) -> bool:
-            if eval_every and self.num_timesteps >= run.next_eval:
+            if eval_every and eval_scenarios and self.num_timesteps >= run.next_eval:
                 run.next_eval += eval_every
                 self.evaluate()
             return True
@@ -460,7 +460,8 @@ def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: flo
                            {**run.partial_meta(), "selected_at": row["timesteps"], "selected_score": row["score"]},
                            obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
             print("eval @ {:,}: ".format(row["timesteps"]) + "; ".join(
-                f"{c} success {row[c]['success']:.2f} collided {row[c]['agents_collided']:.2f}" for c in eval_scenarios),
+                f"{c} success {row[c]['success']:.2f} collided {row[c]['agents_collided']:.2f}"
+                for c in eval_scenarios),
                 file=sys.stderr, flush=True)
 
     class Checkpoints(BaseCallback):
@@ -508,13 +509,19 @@ def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32
     return _train(settings, out, progress, None)
 
 
-def resume(out: str, progress: bool = True) -> dict[str, Any]:
-    """Continue the run in ``out`` from its newest checkpoint that loads, to its planned timesteps."""
-    path, state = latest_checkpoint(out)
+def resume(out: str, progress: bool = True, checkpoint: tuple[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Continue the run in ``out`` from its newest checkpoint that loads, to its planned timesteps.
+
+    Returns what ``model.json`` holds; a run already complete is left as it is.
+    """
+    path, state = checkpoint or latest_checkpoint(out)
     if state["complete"]:
         print(f"{out}: the run is complete ({state['num_timesteps']:,} steps); nothing to resume", file=sys.stderr)
-        with open(os.path.join(out, "model.json")) as f:
-            return json.load(f)
+        try:
+            with open(os.path.join(out, "model.json")) as f:
+                return json.load(f)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"--resume {out!r}: the run is complete but its model.json does not load ({e})") from None
     print(f"resuming {out} from {os.path.basename(path)} ({state['num_timesteps']:,} steps)", file=sys.stderr)
     return _train(state["settings"], out, progress, (path, state))
 
@@ -655,7 +662,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ap.error(f"--out {args.out!r} conflicts with --resume {args.resume!r}: a resumed run writes to its own "
                      "directory (leave --out out)")
         try:
-            _, state = latest_checkpoint(args.resume)
+            found = latest_checkpoint(args.resume)
         except ValueError as e:
             ap.error(str(e))
         for dest in sorted(given & set(_RESUMED_FLAGS)):
@@ -663,13 +670,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "reward": reward, "hyper": hyper}.get(dest, settings.get(dest))
             if dest == "action_type":
                 mine = args.action_type
-            theirs = _RESUMED_FLAGS[dest](state["settings"])
+            theirs = _RESUMED_FLAGS[dest](found[1]["settings"])
             if json.loads(json.dumps(mine)) != theirs:
                 flag = "--" + dest.replace("_", "-")
                 ap.error(f"{flag} {json.dumps(mine)} conflicts with the run in {args.resume!r}, which has "
                          f"{json.dumps(theirs)}: a resumed run keeps its settings (leave {flag} out)")
         try:
-            resume(args.resume, not args.no_progress)
+            resume(args.resume, not args.no_progress, found)
         except (TypeError, ValueError) as e:
             ap.error(str(e))
         return 0

@@ -128,7 +128,8 @@ def test_a_broken_json_is_named(model, case, match):
 @pytest.mark.parametrize("arrays, match", [
     (lambda d: dict(mean=np.zeros(5), var=np.ones(5)), r"mean has shape \(5,\) but the model observes \({d},\)"),
     (lambda d: dict(mean=np.zeros(d)), r"holds \['mean'\]; expected exactly \['mean', 'var'\]"),
-    (lambda d: dict(mean=np.zeros(d), var=np.ones(d), std=np.ones(d)), r"holds \['mean', 'std', 'var'\]; expected exactly"),
+    (lambda d: dict(mean=np.zeros(d), var=np.ones(d), std=np.ones(d)),
+     r"holds \['mean', 'std', 'var'\]; expected exactly"),
     (lambda d: dict(mean=np.r_[np.nan, np.zeros(d - 1)], var=np.ones(d)), r"mean must be finite"),
     (lambda d: dict(mean=np.zeros(d), var=np.r_[np.inf, np.ones(d - 1)]), r"var must be finite"),
     (lambda d: dict(mean=np.zeros(d), var=-np.ones(d)), r"var has negative entries"),
