@@ -262,9 +262,9 @@ def checkpoint_path(out: str, steps: int) -> str:
 
 def list_checkpoints(out: str) -> list[str]:
     """The checkpoint files of a run, newest first (temporary files of interrupted saves left out)."""
-    names = [n for n in os.listdir(os.path.join(out, CHECKPOINT_DIR))] if os.path.isdir(
-        os.path.join(out, CHECKPOINT_DIR)) else []
-    return [os.path.join(out, CHECKPOINT_DIR, n) for n in sorted(n for n in names if _CHECKPOINT_NAME.match(n))][::-1]
+    d = os.path.join(out, CHECKPOINT_DIR)
+    names = sorted(n for n in os.listdir(d) if _CHECKPOINT_NAME.match(n)) if os.path.isdir(d) else []
+    return [os.path.join(d, n) for n in reversed(names)]
 
 
 def read_checkpoint(path: str) -> dict[str, Any]:
@@ -401,6 +401,8 @@ def _restore(path: str, run: _Run, cls, out: str):
                 atomic_write(os.path.join(out, name), lambda f, d=data: f.write(d))
             elif os.path.exists(os.path.join(out, name)):  # saved after the checkpoint, on a lost stretch
                 os.remove(os.path.join(out, name))
+        if "best_model.zip" not in z.namelist() and os.path.exists(os.path.join(out, "best_model.json")):
+            os.remove(os.path.join(out, "best_model.json"))
         rng = pickle.loads(z.read("rng.pkl"))
     # After the load, which reseeds torch, numpy, random and the action space with the run's seed.
     torch.set_rng_state(rng["torch"])
@@ -522,6 +524,7 @@ def resume(out: str, progress: bool = True, checkpoint: tuple[str, dict[str, Any
                 return json.load(f)
         except (OSError, ValueError) as e:
             raise ValueError(f"--resume {out!r}: the run is complete but its model.json does not load ({e})") from None
+    check_settings(state["settings"])
     print(f"resuming {out} from {os.path.basename(path)} ({state['num_timesteps']:,} steps)", file=sys.stderr)
     return _train(state["settings"], out, progress, (path, state))
 
@@ -553,7 +556,10 @@ def _train(settings: dict[str, Any], out: str, progress: bool,
         model = cls("MlpPolicy", venv, seed=s["seed"], device="cpu", verbose=0,
                     tensorboard_log=os.path.join(out, "tb"), **params)
     else:
-        model, venv = _restore(checkpoint[0], run, cls, out)
+        try:
+            model, venv = _restore(checkpoint[0], run, cls, out)
+        except Exception as e:  # a whole file that does not unpickle or load here (another version of the code?)
+            raise CheckpointError(f"{checkpoint[0]}: does not restore ({type(e).__name__}: {e})") from None
     max_seconds = 60.0 * s["max_minutes"]
     cbs = make_callbacks(run, eval_cfgs, venv, max_seconds)
     remaining = s["timesteps"] - int(model.num_timesteps)
