@@ -130,3 +130,32 @@ def test_resume_refuses_a_run_without_a_checkpoint_that_loads(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "skipping" in err and "no checkpoint that loads" in err and "Traceback" not in err
+
+
+def test_a_save_killed_mid_write_leaves_the_old_file(tmp_path):
+    """SIGKILL while a file is being written: the old file stays whole, a temporary file is all that is left."""
+    from baselines.atomic import atomic_write
+
+    (tmp_path / "checkpoints").mkdir()
+    target = tmp_path / "checkpoints" / "step_000000000096.ckpt"
+    target.write_bytes(b"old and whole")
+    marker = tmp_path / "writing"
+    code = ("import sys, time, pathlib; from baselines.atomic import atomic_write\n"
+            "def w(f):\n    f.write(b'new but '); f.flush(); pathlib.Path(sys.argv[2]).touch(); time.sleep(600)\n"
+            "atomic_write(sys.argv[1], w)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(target), str(marker)], cwd=ROOT)
+    deadline = time.monotonic() + 120.0
+    try:
+        while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert marker.exists() and target.read_bytes() == b"old and whole"
+    (tmp,) = [p for p in target.parent.iterdir() if p.name.endswith(".tmp")]
+    assert tmp.name.startswith(".step_000000000096.ckpt.") and tmp.read_bytes() == b"new but "
+    assert list_checkpoints(str(tmp_path)) == [str(target)]  # the temporary file is not taken for a checkpoint
+    with pytest.raises(RuntimeError):  # a write that fails leaves the old file and no temporary one
+        atomic_write(target, lambda f: (f.write(b"half"), (_ for _ in ()).throw(RuntimeError("disk full"))))
+    assert target.read_bytes() == b"old and whole"
+    assert sorted(p.name for p in target.parent.iterdir()) == sorted([target.name, tmp.name])
