@@ -44,7 +44,7 @@ import numpy as np
 
 from baselines.atomic import atomic_write
 from baselines.evaluate import json_safe, run_episodes, summarize
-from baselines.sb3_policy import norm_path, save_model, write_meta
+from baselines.sb3_policy import save_model, write_meta
 from formation_env.config import make_config, to_dict
 from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
 
