@@ -26,6 +26,7 @@ is written atomically (a temporary file, fsync, rename).
 from __future__ import annotations
 
 import argparse
+import copy
 import io
 import json
 import math
@@ -417,9 +418,10 @@ def _restore(path: str, run: _Run, cls, out: str):
 
 
 def hyperparameters(algo: str, hyper: dict[str, Any]) -> dict[str, Any]:
-    params = {**DEFAULTS[algo], **hyper}
+    """The defaults with ``hyper`` over them: a deep copy (SB3 writes into the policy_kwargs it is given)."""
+    params = copy.deepcopy({**DEFAULTS[algo], **hyper})
     if "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
-        params["policy_kwargs"] = {**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]}
+        params["policy_kwargs"] = copy.deepcopy({**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]})
     return params
 
 

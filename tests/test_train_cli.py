@@ -71,3 +71,15 @@ def test_the_default_hyperparameters_pass_their_own_checks():
     check_hyper("sac", {"gradient_steps": -1, "ent_coef": "auto_0.1", "target_entropy": "auto",
                         "policy_kwargs": {"net_arch": {"pi": [64], "qf": [64, 64]}, "n_critics": 3}})
     check_hyper("ppo", {"clip_range_vf": None, "target_kl": 0.02, "policy_kwargs": {"ortho_init": False}})
+
+
+def test_training_leaves_the_defaults_as_they_were(tmp_path):
+    """SB3's SAC writes use_sde into the policy_kwargs it is given: not into DEFAULTS."""
+    import copy
+
+    from baselines.train_sb3 import train
+
+    before = copy.deepcopy(DEFAULTS)
+    train("sac", "paper_obstacle", 30, str(tmp_path / "sac"), num_envs=1, progress=False,
+          hyper={"learning_starts": 0, "buffer_size": 100, "batch_size": 8})
+    assert DEFAULTS == before
