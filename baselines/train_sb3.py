@@ -367,13 +367,38 @@ def write_checkpoint(run: _Run, model, venv, complete: bool = False) -> str:
                     z.write(os.path.join(run.out, name), name)
             if getattr(model, "replay_buffer", None) is not None:
                 with z.open("replay_buffer.pkl", "w", force_zip64=True) as rb:
-                    pickle.dump(model.replay_buffer, rb, protocol=pickle.HIGHEST_PROTOCOL)
+                    pickle.dump(_filled_part(model.replay_buffer), rb, protocol=pickle.HIGHEST_PROTOCOL)
             z.writestr("state.json", json.dumps(json_safe(state), indent=1, allow_nan=False))
 
     path = checkpoint_path(run.out, steps)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     atomic_write(path, write)
     return path
+
+
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _filled_part(buffer):
+    """A replay buffer not yet full, without its empty rows (a checkpoint of 300,000 empty rows is ~100 MB)."""
+    if buffer.full:
+        return buffer
+    part = copy.copy(buffer)
+    for name in _BUFFER_ARRAYS:
+        if isinstance(getattr(buffer, name, None), np.ndarray):
+            setattr(part, name, getattr(buffer, name)[: buffer.pos])
+    return part
+
+
+def _full_size(buffer):
+    """The replay buffer of :func:`_filled_part` with its empty rows back (zeros, as SB3 allocates them)."""
+    for name in _BUFFER_ARRAYS:
+        a = getattr(buffer, name, None)
+        if isinstance(a, np.ndarray) and a.shape[0] < buffer.buffer_size:
+            full = np.zeros((buffer.buffer_size, *a.shape[1:]), dtype=a.dtype)
+            full[: a.shape[0]] = a
+            setattr(buffer, name, full)
+    return buffer
 
 
 def _restore(path: str, run: _Run, cls, out: str):
@@ -395,7 +420,7 @@ def _restore(path: str, run: _Run, cls, out: str):
         model.tensorboard_log = os.path.join(out, "tb")
         if "replay_buffer.pkl" in z.namelist():
             with z.open("replay_buffer.pkl") as rb:
-                model.replay_buffer = pickle.load(rb)
+                model.replay_buffer = _full_size(pickle.load(rb))
         for name in ("best_model.zip", "best_model.obs_norm.npz"):  # the best model of this run's history
             if name in z.namelist():
                 data = z.read(name)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import pickle
 import shutil
 import signal
 import subprocess
@@ -98,17 +99,19 @@ def test_a_killed_run_resumes_to_the_uninterrupted_end(tmp_path, capsys):
 
 
 def test_sac_resumes_with_its_replay_buffer(tmp_path):
-    """An off-policy run: the replay buffer and the random generators come back with the model."""
+    """An off-policy run: the replay buffer (filled to 100 of its 130 rows at the checkpoint, full before the end)
+    and the random generators come back with the model."""
     run = ["--algo", "sac", "--scenario", "paper_obstacle", "--timesteps", "480", "--num-envs", "1",
            "--seed", "1", "--eval-every", "0", "--eval-scenarios", "", "--checkpoint-every", "150",
            "--env", '{"episode_seconds": 6}', "--no-progress",
-           "--hyper", '{"learning_starts": 60, "buffer_size": 1000, "batch_size": 32}']
+           "--hyper", '{"learning_starts": 60, "buffer_size": 390, "batch_size": 32}']
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert main([*run, "--out", str(whole)]) == 0
     steps = [read_checkpoint(p)["num_timesteps"] for p in list_checkpoints(str(whole))]
     assert steps == [480, 450, 300, 150]
-    with zipfile.ZipFile(list_checkpoints(str(whole))[2]) as z:
+    with zipfile.ZipFile(list_checkpoints(str(whole))[2]) as z:  # at 300 of 390: 100 rows of 130 filled
         assert "replay_buffer.pkl" in z.namelist()
+        assert pickle.loads(z.read("replay_buffer.pkl")).observations.shape[0] == 100  # stored without empty rows
     # As if killed after the checkpoint at 300: that one and those before it are all that is left.
     shutil.copytree(whole, cut)
     for p in list_checkpoints(str(cut))[:2]:
