@@ -7,9 +7,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from typing import Callable, Sequence
 
+from baselines.atomic import atomic_write_bytes
 from formation_env.scenarios import scenario_names
 from formation_env.validation import InputError, ResetNeeded
 
@@ -106,20 +106,9 @@ def output_dir(text: str) -> str:
 
 
 def atomic_write(path: str, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename: a
-    reader sees the old file or the whole new one, never a part."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` to ``path`` atomically (:func:`baselines.atomic.atomic_write`): a reader sees
+    the old file or the whole new one, never a part."""
+    atomic_write_bytes(path, data.encode() if isinstance(data, str) else data)
 
 
 def run(main: Callable[[Sequence[str] | None], int], prog: str, argv: Sequence[str] | None = None) -> int:
