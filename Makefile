@@ -4,14 +4,19 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= results/paper
+# Ray RLlib in a venv of its own: ray pins gymnasium to an older release than the main venv's.
+RLLIB_VENV  ?= .venv-rllib
+RLLIB_STAMP := $(RLLIB_VENV)/.installed
 
-.PHONY: demo test install bench reference clean help
+.PHONY: demo test install bench reference clean help install-rllib test-rllib bench-rllib netns-tools
 
 help:
 	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures to $(OUT)"
 	@echo "make test   - set up $(VENV), run the whole test suite"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
 	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"
+	@echo "make test-rllib - set up $(RLLIB_VENV) (Ray RLlib), run tests/test_rllib.py (Ray in a loopback-only network namespace)"
+	@echo "make bench-rllib - RLlib sampling throughput, 1 and 2 env runners (bench/rllib_sampling.py)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -30,6 +35,29 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 tests
+	$(MAKE) test-rllib
+
+$(RLLIB_VENV)/bin/python:
+	$(PY) -m venv $(RLLIB_VENV)
+
+$(RLLIB_STAMP): $(RLLIB_VENV)/bin/python pyproject.toml
+	$(RLLIB_VENV)/bin/python -m pip install -q --upgrade pip
+	$(RLLIB_VENV)/bin/python -m pip install -q torch==2.13.0
+	$(RLLIB_VENV)/bin/python -m pip install -q -e ".[rllib,baselines,dev]"
+	touch $(RLLIB_STAMP)
+
+install-rllib: $(RLLIB_STAMP)
+
+# Every run that starts Ray goes through bench/ray_netns.sh (unshare -n, lo up): util-linux and iproute2.
+netns-tools:
+	@command -v unshare >/dev/null && command -v ip >/dev/null || \
+		(apt-get update -q && apt-get install -y -q util-linux iproute2)
+
+test-rllib: $(RLLIB_STAMP) netns-tools
+	$(RLLIB_VENV)/bin/python -m pytest tests/test_rllib.py -q
+
+bench-rllib: $(RLLIB_STAMP) netns-tools
+	bench/ray_netns.sh $(RLLIB_VENV)/bin/python bench/rllib_sampling.py --json bench/rllib_sampling.json
 
 bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
@@ -38,4 +66,4 @@ reference: $(STAMP)
 	$(BIN)/python -m baselines.reference_scores --episodes 500 --out docs/reference_scores
 
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) $(RLLIB_VENV) results .pytest_cache

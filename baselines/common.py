@@ -107,4 +107,8 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
         from baselines.sb3_policy import SB3Policy
 
         return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
+    if name.endswith(".pt"):  # an RLlib export (baselines.train_rllib)
+        from baselines.rllib_policy import RLlibPolicy
+
+        return RLlibPolicy(name, env_or_config)
     raise ValueError(f"unknown policy {name!r}; valid: 'apf', 'apf_los', 'pd', 'random' or the path of a saved SB3 model (.zip)")
