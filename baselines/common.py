@@ -107,7 +107,7 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
         from baselines.sb3_policy import SB3Policy
 
         return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
-    if name.endswith(".pt"):  # an RLlib export (baselines.train_rllib)
+    if name.endswith(".pt2"):  # an RLlib export (baselines.train_rllib)
         from baselines.rllib_policy import RLlibPolicy
 
         return RLlibPolicy(name, env_or_config)

@@ -163,7 +163,7 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
     """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``."""
     from baselines.common import make_policy
 
-    if policy_name.endswith((".zip", ".pt")):  # a saved model brings the settings its spaces depend on
+    if policy_name.endswith((".zip", ".pt2")):  # a saved model brings the settings its spaces depend on
         from baselines.sb3_policy import load_meta
 
         overrides = {**load_meta(policy_name)["env"], **overrides}
@@ -177,7 +177,7 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="apf", help="apf | apf_los | pd | random | path of a saved SB3 model (.zip) or RLlib export (.pt)")
+    ap.add_argument("--policy", default="apf", help="apf | apf_los | pd | random | path of a saved SB3 model (.zip) or RLlib export (.pt2)")
     ap.add_argument("--scenario", default="paper_obstacle", help="a name of formation_env.scenario_names()")
     ap.add_argument("--episodes", type=int, default=20, help="number of episodes (seeds seed .. seed+episodes-1)")
     ap.add_argument("--seed", type=int, default=0, help="first seed")

@@ -1,6 +1,6 @@
-"""A policy trained with ``baselines.train_rllib``, exported as TorchScript, with the baselines' interface.
+"""A policy trained with ``baselines.train_rllib``, exported with ``torch.export``, with the baselines' interface.
 
-``NAME.pt`` maps observations (B, D) to deterministic actions (B, A) (the shared RLModule's
+``NAME.pt2`` maps observations (B, D) to deterministic actions (B, A) (the shared RLModule's
 Gaussian mean, clipped to [-1, 1]); ``NAME.json`` beside it holds the env settings its spaces
 depend on (``env``), the spaces and the run. Loading needs torch only, not Ray.
 """
@@ -27,9 +27,9 @@ class RLlibPolicy(Policy):
         import torch
 
         meta = load_meta(path)
-        if meta.get("library") != "rllib" or meta.get("format") != "torchscript":
+        if meta.get("library") != "rllib" or meta.get("format") != "torch.export":
             raise ValueError(f"{path!r} is not an RLlib export (its JSON says library={meta.get('library')!r}, "
-                             f"format={meta.get('format')!r}; expected 'rllib', 'torchscript')")
+                             f"format={meta.get('format')!r}; expected 'rllib', 'torch.export')")
         want = tuple(meta["observation_shape"])
         if want != (self.layout.dim,):
             raise ValueError(f"the policy observes {want} but this config gives ({self.layout.dim},): evaluate it "
@@ -41,7 +41,7 @@ class RLlibPolicy(Policy):
         self.name = os.path.basename(os.path.splitext(path)[0])
         self.meta = meta
         self._torch = torch
-        self.module = torch.jit.load(path, map_location="cpu").eval()
+        self.module = torch.export.load(path).module()
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:
         obs = np.asarray(obs, dtype=np.float32)

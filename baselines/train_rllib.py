@@ -9,9 +9,9 @@ slots), ``--env`` over them. Writes to ``--out``: ``progress.jsonl`` (one line o
 iteration, also printed), TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT/tb``: every
 scalar of RLlib's results, the env's episode metrics under ``env_runners/formation/``),
 checkpoints in ``checkpoints/`` (``Algorithm.from_checkpoint`` restores them), and the trained
-policy as ``policy.pt`` (TorchScript: observations (B, D) -> deterministic actions (B, A)) with
-``policy.json`` (the env settings its spaces depend on, the spaces, the run), which
-``python -m baselines.evaluate --policy OUT/policy.pt`` scores like any other policy.
+policy as ``policy.pt2`` (``torch.export``: observations (B, D) -> deterministic actions (B, A))
+with ``policy.json`` (the env settings its spaces depend on, the spaces, the run), which
+``python -m baselines.evaluate --policy OUT/policy.pt2`` scores like any other policy.
 
 ``--timesteps`` counts agent transitions, as ``baselines.train_sb3`` does (one env step of ``N``
 quadrotors is ``N`` of them); the train batch is counted in env steps, as RLlib counts it. Without
@@ -40,7 +40,7 @@ from formation_env.scenarios import scenario_names
 DEFAULTS = dict(lr=3e-4, gamma=0.99, lambda_=0.95, clip_param=0.2, train_batch_size_per_learner=2000,
                 minibatch_size=500, num_epochs=5, entropy_coeff=0.0, vf_clip_param=100.0)
 MODEL = dict(fcnet_hiddens=[128, 128], fcnet_activation="tanh")
-EXPORT_NAME = "policy.pt"
+EXPORT_NAME = "policy.pt2"
 
 
 def _json_object(ap: argparse.ArgumentParser, flag: str, text: str) -> dict:
@@ -139,6 +139,9 @@ def progress_row(result: dict, module_id: str) -> dict[str, Any]:
         "vf_loss": learn.get("vf_loss"),
         "entropy": learn.get("entropy"),
         "seconds": float(result.get("time_total_s", 0.0)),
+        # This iteration's wall time sampling (all runners together) and in the learner's update.
+        "sample_seconds": result.get("timers", {}).get("env_runner_sampling_timer"),
+        "learn_seconds": result.get("timers", {}).get("learner_update_timer"),
     }
     return json_safe({k: (float(v) if hasattr(v, "dtype") else v) for k, v in row.items()})
 
@@ -155,7 +158,7 @@ def progress_line(row: dict[str, Any]) -> str:
 
 
 def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
-    """The shared module's deterministic policy as TorchScript at ``path`` (observations (B, D) ->
+    """The shared module's deterministic policy as a ``torch.export`` program at ``path`` (observations (B, D) ->
     the Gaussian's mean clipped to [-1, 1], (B, A)) and ``meta`` with its spaces beside it as JSON."""
     import torch
 
@@ -177,10 +180,11 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
             return torch.clamp(logits[..., :action_dim], -1.0, 1.0)  # a diagonal Gaussian: mean, then log std
 
     wrapper = Deterministic(module).eval()
+    batch = torch.export.Dim("batch", min=1, max=1 << 24)
     with torch.no_grad():
-        traced = torch.jit.trace(wrapper, torch.zeros(2, dim), check_trace=False)
-    traced.save(path)
-    full = {**meta, "format": "torchscript", "observation_shape": [dim], "action_shape": [action_dim],
+        program = torch.export.export(wrapper, (torch.zeros(4, dim),), dynamic_shapes=({0: batch},))
+    torch.export.save(program, path)
+    full = {**meta, "format": "torch.export", "observation_shape": [dim], "action_shape": [action_dim],
             "action_low": -1.0, "action_high": 1.0}
     with open(meta_path(path), "w") as f:
         json.dump(json_safe(full), f, indent=1)
@@ -229,8 +233,11 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
         stop = ""
         with open(os.path.join(out, "progress.jsonl"), "w") as prog:
             while not stop:
+                cpu0 = time.process_time()
                 result = algo.train()
                 row = progress_row(result, POLICY_ID)
+                # The driver's CPU time this iteration (its learner's update, and the sampling with 0 runners).
+                row["driver_cpu_seconds"] = time.process_time() - cpu0
                 for k, v in _scalars(result).items():
                     writer.add_scalar(k, v, row["agent_steps"])
                 writer.flush()
@@ -258,7 +265,7 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
             "command": command, "commit": commit, "last_iteration": row,
         }
         path = export_policy(algo, cfg, os.path.join(out, EXPORT_NAME), meta)
-        log(f"saved {path} and {os.path.basename(path)[:-3]}.json after {row['agent_steps']:,} agent steps "
+        log(f"saved {path} and {os.path.splitext(os.path.basename(path))[0]}.json after {row['agent_steps']:,} agent steps "
             f"({row['iteration']} iterations, stopped by {stop}) in {wall / 60:.1f} min")
         return meta
     finally:
@@ -311,8 +318,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         make_config(args.scenario, **env_settings(env))
     except (TypeError, ValueError) as e:
         ap.error(f"--env: {e}")
-    train(args.scenario, args.timesteps, args.out, args.num_env_runners, args.envs_per_runner, args.seed,
-          args.max_minutes, args.address, env, hyper, args.checkpoint_every, args.max_iterations, command)
+    try:
+        train(args.scenario, args.timesteps, args.out, args.num_env_runners, args.envs_per_runner, args.seed,
+              args.max_minutes, args.address, env, hyper, args.checkpoint_every, args.max_iterations, command)
+    except ValueError as e:  # the cluster's CPU count, checked once joined
+        ap.error(str(e))
     return 0
 
 

@@ -71,8 +71,8 @@ def test_adapter_matches_parallel_env_step_for_step():
                 assert ta["__all__"] or tra["__all__"]
                 assert ta["__all__"] == (not any(trb.values()))
                 assert sorted(ia) == sorted(ob)
-                for a in ia:
-                    assert ia[a][INFO_KEY] == ib[a]["episode"]
+                for a in ia:  # the ParallelEnv's metrics key (formation_episode; episode before 0.2)
+                    assert ia[a][INFO_KEY] == ib[a].get(INFO_KEY, ib[a].get("episode"))
                 break
             assert not ta["__all__"] and not tra["__all__"] and ia == {}
         else:
@@ -112,15 +112,29 @@ def test_cli_rejects_more_env_runners_than_cores():
 # ------------------------------------------------------- train, export, evaluate
 
 
+_RUNS: dict[int, tuple[int, str, str]] = {}
+
+
+def _train(runners: int, tmp_path_factory) -> tuple[int, str, str]:
+    """Two PPO iterations with ``runners`` env runners, through the CLI, in the namespace (once per module)."""
+    if runners not in _RUNS:
+        out = str(tmp_path_factory.mktemp(f"rllib{runners}"))
+        proc = run_in_netns(sys.executable, "-m", "baselines.train_rllib", "--scenario", "paper_obstacle",
+                            "--num-env-runners", str(runners), "--timesteps", "1000000", "--max-iterations", "2",
+                            "--seed", "0", "--env", json.dumps(SMOKE_ENV), "--hyper", json.dumps(SMOKE_HYPER),
+                            "--out", out)
+        _RUNS[runners] = (runners, out, proc.stdout)
+    return _RUNS[runners]
+
+
 @pytest.fixture(scope="module", params=[1, 2], ids=["1-runner", "2-runners"])
 def trained(request, tmp_path_factory):
-    """Two PPO iterations with ``param`` env runners, through the CLI, in the namespace."""
-    out = str(tmp_path_factory.mktemp(f"rllib{request.param}"))
-    proc = run_in_netns(sys.executable, "-m", "baselines.train_rllib", "--scenario", "paper_obstacle",
-                        "--num-env-runners", str(request.param), "--timesteps", "1000000", "--max-iterations", "2",
-                        "--seed", "0", "--env", json.dumps(SMOKE_ENV), "--hyper", json.dumps(SMOKE_HYPER),
-                        "--out", out)
-    return request.param, out, proc.stdout
+    return _train(request.param, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def trained_one(tmp_path_factory):
+    return _train(1, tmp_path_factory)
 
 
 def test_training_iterations_finite_with_episodes_and_metrics(trained):
@@ -147,7 +161,7 @@ def test_export_evaluates_beside_the_baselines(trained):
     from baselines.evaluate import evaluate
 
     _, out, _ = trained
-    path = os.path.join(out, "policy.pt")
+    path = os.path.join(out, "policy.pt2")
     res = evaluate(path, "paper_obstacle", episodes=3, seed=10)
     assert res["config"]["action_type"] == "apf_residual" and res["config"]["num_neighbors"] == 2
     assert res["config"]["episode_seconds"] == 5.0  # the export's own settings applied
@@ -159,12 +173,10 @@ def test_export_evaluates_beside_the_baselines(trained):
     assert set(apf["summary"]) == set(res["summary"])
 
 
-def test_export_is_the_checkpointed_module(trained):
-    """The TorchScript export gives the restored RLModule's Gaussian mean (clipped), and the
+def test_export_is_the_checkpointed_module(trained_one):
+    """The export gives the restored RLModule's Gaussian mean (clipped), and the
     policy rejects a config whose observation it was not trained on."""
-    runners, out, _ = trained
-    if runners != 1:
-        pytest.skip("checked once, on the 1-runner run")
+    _, out, _ = trained_one
     from baselines.rllib_policy import RLlibPolicy
     from formation_env.config import make_config
 
@@ -182,8 +194,8 @@ def test_export_is_the_checkpointed_module(trained):
         "np.save(sys.argv[1] + '/mean.npy', logits[:, :3].clamp(-1, 1).numpy())\n")
     run_in_netns(sys.executable, "-c", script, out)
     expected = np.load(os.path.join(out, "mean.npy"))
-    policy = RLlibPolicy(os.path.join(out, "policy.pt"), cfg)
+    policy = RLlibPolicy(os.path.join(out, "policy.pt2"), cfg)
     np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6, atol=1e-6)
     assert policy.act(obs.reshape(4, 4, -1)).shape == (4, 4, 3)
     with pytest.raises(ValueError, match="observes"):
-        RLlibPolicy(os.path.join(out, "policy.pt"), make_config("paper_obstacle", **{**meta["env"], "num_neighbors": 3}))
+        RLlibPolicy(os.path.join(out, "policy.pt2"), make_config("paper_obstacle", **{**meta["env"], "num_obstacles_observed": 3}))
