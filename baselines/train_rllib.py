@@ -66,7 +66,7 @@ def env_settings(overrides: dict | None = None) -> dict[str, Any]:
 
 
 def build_config(scenario: str, env_overrides: dict | None = None, num_env_runners: int = 1,
-                 envs_per_runner: int = 1, seed: int = 0, hyper: dict | None = None):
+                 envs_per_runner: int = 1, seed: int = 0, hyper: dict | None = None, num_learners: int = 0):
     """The ``PPOConfig`` of a run (not built): one shared policy, the env's metrics logged."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -83,6 +83,7 @@ def build_config(scenario: str, env_overrides: dict | None = None, num_env_runne
             .rl_module(rl_module_spec=_multi_spec(RLModuleSpec(model_config=model)))
             .callbacks(FormationMetricsCallback)
             .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=envs_per_runner)
+            .learners(num_learners=num_learners)
             .training(**params)
             .debugging(seed=seed))
 
@@ -194,7 +195,7 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
 def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, envs_per_runner: int = 1,
           seed: int = 0, max_minutes: float = 0.0, address: str | None = None, env_overrides: dict | None = None,
           hyper: dict | None = None, checkpoint_every: int = 10, max_iterations: int = 0, command: str = "",
-          log=print) -> dict[str, Any]:
+          num_learners: int = 0, log=print) -> dict[str, Any]:
     """Train, checkpoint, export; returns the export's metadata (see the module docstring)."""
     import ray
 
@@ -205,9 +206,12 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
     if envs_per_runner < 1:
         raise ValueError(f"envs_per_runner must be at least 1, got {envs_per_runner}")
     cores = available_cores()
-    if address is None and not 0 <= num_env_runners <= cores:
-        # More runners than the CPUs Ray was given wait for a CPU forever, silently.
-        raise ValueError(f"num_env_runners must be within 0..{cores} (the cores here), got {num_env_runners}")
+    if num_learners < 0:
+        raise ValueError(f"num_learners must not be negative, got {num_learners}")
+    if address is None and not 0 <= num_env_runners <= cores - num_learners:
+        # More runners (and learners, a CPU each) than the CPUs Ray was given wait for a CPU forever, silently.
+        raise ValueError(f"num_env_runners must be within 0..{cores - num_learners} (the {cores} cores here, less "
+                         f"{num_learners} learner(s)), got {num_env_runners}")
     settings = env_settings(env_overrides)
     cfg = make_config(scenario, **settings)
     os.makedirs(os.path.join(out, "checkpoints"), exist_ok=True)
@@ -217,14 +221,15 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
     else:
         ray.init(address=address, log_to_driver=False)
         cluster = int(ray.cluster_resources().get("CPU", 0))
-        if not 0 <= num_env_runners <= cluster:
+        if not 0 <= num_env_runners <= cluster - num_learners:
             ray.shutdown()
-            raise ValueError(f"num_env_runners must be within 0..{cluster} (the cluster's CPUs), got {num_env_runners}")
+            raise ValueError(f"num_env_runners must be within 0..{cluster - num_learners} (the cluster's {cluster} CPUs, "
+                             f"less {num_learners} learner(s)), got {num_env_runners}")
     from tensorboardX import SummaryWriter
 
     algo = None
     try:
-        config = build_config(scenario, env_overrides, num_env_runners, envs_per_runner, seed, hyper)
+        config = build_config(scenario, env_overrides, num_env_runners, envs_per_runner, seed, hyper, num_learners)
         algo = config.build_algo()
         writer = SummaryWriter(os.path.join(out, "tb"))
         commit = git_commit()
@@ -259,6 +264,7 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
             "algo": "ppo", "library": "rllib", "ray": ray.__version__, "scenario": scenario, "seed": seed,
             "timesteps": row["agent_steps"], "env_steps": row["env_steps"], "iterations": row["iteration"],
             "stopped_by": stop, "num_env_runners": num_env_runners, "envs_per_runner": envs_per_runner,
+            "num_learners": num_learners,
             "training_seconds": wall, "max_minutes": max_minutes, "address": address,
             "env": {k: v for k, v in to_dict(cfg).items() if k in settings or k in SPACE_KEYS},
             "hyperparameters": {**DEFAULTS, **(hyper or {})}, "config": to_dict(cfg),
@@ -282,6 +288,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--timesteps", type=int, default=3_000_000, help="agent transitions in all")
     ap.add_argument("--num-env-runners", type=int, default=min(2, cores),
                     help=f"sampling actors, 0 (sample in the driver) .. the cores ({cores} here) or the cluster's CPUs")
+    ap.add_argument("--num-learners", type=int, default=0,
+                    help="learner actors, a CPU each, data-parallel (0: one learner in the driver)")
     ap.add_argument("--envs-per-runner", type=int, default=1, help="formations each env runner steps in turn")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/rllib", help="output folder")
@@ -297,8 +305,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.scenario not in scenario_names():
         ap.error(f"unknown scenario {args.scenario!r}; valid: {scenario_names()}")
-    if args.address is None and not 0 <= args.num_env_runners <= cores:
-        ap.error(f"--num-env-runners must be within 0..{cores} (the cores here), got {args.num_env_runners}")
+    if args.num_learners < 0:
+        ap.error(f"--num-learners must not be negative, got {args.num_learners}")
+    if args.address is None and not 0 <= args.num_env_runners <= cores - args.num_learners:
+        ap.error(f"--num-env-runners must be within 0..{cores - args.num_learners} (the {cores} cores here, less "
+                 f"--num-learners {args.num_learners}), got {args.num_env_runners}")
     for flag, v in (("--timesteps", args.timesteps), ("--envs-per-runner", args.envs_per_runner)):
         if v < 1:
             ap.error(f"{flag} must be at least 1, got {v}")
@@ -320,7 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--env: {e}")
     try:
         train(args.scenario, args.timesteps, args.out, args.num_env_runners, args.envs_per_runner, args.seed,
-              args.max_minutes, args.address, env, hyper, args.checkpoint_every, args.max_iterations, command)
+              args.max_minutes, args.address, env, hyper, args.checkpoint_every, args.max_iterations, command,
+              args.num_learners)
     except ValueError as e:  # the cluster's CPU count, checked once joined
         ap.error(str(e))
     return 0

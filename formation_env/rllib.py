@@ -19,9 +19,10 @@ with the PettingZoo env's spaces, actions, rewards and end flags (an agent whose
 leaves the episode; ``terminateds["__all__"]`` when none is left, ``truncateds["__all__"]`` at the
 time limit). Unlike ``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv`` over
 ``formation_env.parallel_env`` (which also works, but calls ``render(mode)``, a signature the
-PettingZoo API no longer has), it hands RLlib no per-step infos, which RLlib would store for every
-agent and step: infos are empty but at the end of an episode, when the agents of its last step get
-``info["formation_episode"]``, the metrics of ``baselines.evaluate``. It samples faster (figures
+PettingZoo API no longer has), it renders, and hands RLlib no per-step infos, which RLlib would
+store for every agent and step: infos are empty but at the end of an episode, when the agents of
+its last step get ``info["formation_episode"]``, the metrics of ``baselines.evaluate``. Both
+sample at the same rate (RLlib's own work per step is about a hundred times the env's; figures
 in ``docs/scale_out.md``). :class:`FormationMetricsCallback` logs those metrics as
 ``formation/<metric>`` in the training results.
 """

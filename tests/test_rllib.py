@@ -105,6 +105,8 @@ def test_cli_rejects_more_env_runners_than_cores():
         main(["--num-env-runners", str(available_cores() + 1), "--out", "unused"])
     with pytest.raises(SystemExit):
         main(["--num-env-runners", "-1", "--out", "unused"])
+    with pytest.raises(SystemExit):  # a learner actor takes a CPU too
+        main(["--num-env-runners", str(available_cores()), "--num-learners", "1", "--out", "unused"])
     with pytest.raises(SystemExit):
         main(["--hyper", '{"learning_rate": 1}', "--out", "unused"])
 
