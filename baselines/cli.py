@@ -10,10 +10,11 @@ import sys
 from typing import Callable, Sequence
 
 from baselines.atomic import atomic_write_bytes
+from baselines.registry import POLICIES
 from formation_env.scenarios import scenario_names
 from formation_env.validation import InputError, ResetNeeded
 
-BASELINE_POLICIES = ("apf", "apf_los", "pd", "random")
+BASELINE_POLICIES = tuple(POLICIES)
 # Failures a user can cause (bad input, a file that is missing or unwritable, a policy that
 # returns NaN): reported in one line. Anything else is a bug and keeps its traceback.
 EXPECTED_ERRORS = (InputError, ResetNeeded, ValueError, TypeError, KeyError, OSError)
@@ -53,15 +54,15 @@ def scenario(text: str) -> str:
 
 
 def policy(text: str) -> str:
-    """A baseline's name or the path of an existing saved model (.zip)."""
+    """A baseline's name or the path of an existing saved model (.zip, or an RLlib export .pt2)."""
     if text in BASELINE_POLICIES:
         return text
-    if text.endswith(".zip"):
+    if text.endswith((".zip", ".pt2")):
         if not os.path.isfile(text):
             raise argparse.ArgumentTypeError(f"no saved model at {text!r} (not a file)")
         return text
     raise argparse.ArgumentTypeError(f"unknown policy {text!r}; valid: {', '.join(BASELINE_POLICIES)} or the path "
-                                     "of a saved SB3 model (.zip)")
+                                     "of a saved SB3 model (.zip) or RLlib export (.pt2)")
 
 
 def listed(item: Callable[[str], str]) -> Callable[[str], list[str]]:

@@ -172,8 +172,8 @@ def json_safe(x: Any) -> Any:
 
 def config_for(policy_name: str, scenario: str, **overrides: Any) -> FormationConfig:
     """The config ``policy_name`` flies ``scenario`` with: a saved model (.zip) brings the settings
-    its spaces depend on (its JSON's ``env``), under ``overrides``."""
-    if policy_name.endswith(".zip"):
+    its spaces depend on (its JSON's ``env``), under ``overrides``; so does an RLlib export (.pt2)."""
+    if policy_name.endswith((".zip", ".pt2")):
         overrides = {**load_meta(policy_name)["env"], **overrides}
     return make_config(scenario, **overrides)
 
@@ -227,7 +227,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", default="apf", type=cli.policy,
-                    help="apf | apf_los | pd | random | path of a saved SB3 model (.zip)")
+                    help="apf | apf_los | pd | random | path of a saved SB3 model (.zip) or RLlib export (.pt2)")
     ap.add_argument("--scenario", default="paper_obstacle", type=cli.scenario,
                     help="a name of formation_env.scenario_names()")
     ap.add_argument("--episodes", type=cli.positive_int, default=20,

@@ -9,6 +9,7 @@ from baselines.apf_pd import APFPDPolicy
 from baselines.common import Policy
 from baselines.pd import PDPolicy
 from baselines.random_policy import RandomPolicy
+from baselines.rllib_policy import RLlibPolicy
 from baselines.sb3_policy import SB3Policy
 
 # name -> factory(env_or_config, seed)
@@ -30,4 +31,7 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
         return POLICIES[name](env_or_config, seed)
     if name.endswith(".zip"):
         return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
-    raise ValueError(f"unknown policy {name!r}; valid: {policy_names()} or the path of a saved SB3 model (.zip)")
+    if name.endswith(".pt2"):  # an RLlib export (baselines.train_rllib)
+        return RLlibPolicy(name, env_or_config)
+    raise ValueError(f"unknown policy {name!r}; valid: {policy_names()}, the path of a saved SB3 model (.zip) "
+                     "or of an RLlib export (.pt2)")
