@@ -22,7 +22,7 @@ from formation_env.vector import register as _register_gymnasium
 
 _register_gymnasium()
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"  # the package version: pyproject.toml reads it from here
 __all__ = ["FormationConfig", "FormationParallelEnv", "env", "make_config", "parallel_env", "raw_env",
            "scenario_names"]
 
