@@ -7,8 +7,8 @@ settings ``tests/test_notebooks.py`` runs it with: a fixed hash seed, the traini
 test, the inline backend. The notebooks seed everything else themselves and draw their figures
 at a modest resolution (PNG of a few tens of kB, light enough for a browser or a code host).
 Volatile metadata (execution timings, the Python version) and the stderr streams (progress
-bars, warnings, log lines naming temporary folders) are stripped, so re-running an unchanged
-notebook changes nothing in it.
+bars, warnings, log lines naming temporary folders) are stripped and the stdout chunks of a
+cell joined, so re-running an unchanged notebook changes nothing in it.
 
 Key numbers: a notebook prints the numbers it stands for as lines ``[key] NAME: VALUE`` or
 ``[key] WHAT | NAME: VALUE | NAME: VALUE ...`` (the value is the first word after the colon; an
@@ -76,8 +76,17 @@ def clean(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
         cell.metadata.pop("execution", None)
         cell.metadata.pop("ExecuteTime", None)
         if cell.cell_type == "code":
-            # stderr holds progress bars, warnings and log lines naming temporary folders.
-            cell.outputs = [o for o in cell.outputs if not (o.output_type == "stream" and o.name == "stderr")]
+            # stderr holds progress bars, warnings and log lines naming temporary folders; stdout
+            # arrives in chunks that depend on timing: one stream output per run of prints.
+            outputs: list = []
+            for o in cell.outputs:
+                if o.output_type == "stream" and o.name == "stderr":
+                    continue
+                if o.output_type == "stream" and outputs and outputs[-1].output_type == "stream":
+                    outputs[-1].text = "".join(outputs[-1].text) + "".join(o.text)
+                else:
+                    outputs.append(o)
+            cell.outputs = outputs
     return nb
 
 
