@@ -48,7 +48,8 @@ def main() -> int:
     env = formation_env.parallel_env("paper_obstacle")
     policy = APFPDPolicy(env)
     obs, infos = env.reset(seed=0)
-    check(set(obs) == set(env.possible_agents) and all(np.isfinite(o).all() for o in obs.values()), "reset observations")
+    check(set(obs) == set(env.possible_agents) and all(np.isfinite(o).all() for o in obs.values()),
+          "reset observations")
     steps, lost = 0, set()
     while env.agents and steps < 10_000:
         obs, rewards, terms, truncs, infos = env.step(policy(obs))

@@ -34,7 +34,7 @@ in_sdist = {n.split("/", 1)[1] for n in tarfile.open(sdist).getnames() if "/" in
 for f in models:
     for what, names in (("wheel", in_wheel), ("sdist", in_sdist)):
         if f"baselines/models/{f}" not in names:
-            sys.exit(f"wheel_smoke: baselines/models/{f} is missing from the {what} {wheel if what == 'wheel' else sdist}")
+            sys.exit(f"wheel_smoke: baselines/models/{f} is missing from the {what}")
 print(f"wheel_smoke: {wheel.name} ({wheel.stat().st_size / 1e6:.2f} MB) and {sdist.name} hold the shipped model")
 EOF
 
@@ -54,15 +54,15 @@ step "smoke test from $WORK/run"
 mkdir -p "$WORK/run"
 cp "$REPO/.ci/wheel_smoke.py" "$WORK/run/"
 VERSION="$(basename "$WHEEL" | cut -d- -f2)"
-(cd "$WORK/run" && env -u PYTHONPATH "$V/python" wheel_smoke.py --repo "$REPO" --version "$VERSION")
+inrun() { (cd "$WORK/run" && env -u PYTHONPATH "$V/python" "$@"); }  # the venv's python, outside the repository
+inrun wheel_smoke.py --repo "$REPO" --version "$VERSION"
 for mod in evaluate train_sb3 reproduce_paper reference_scores; do
-    (cd "$WORK/run" && env -u PYTHONPATH "$V/python" -m "baselines.$mod" --help > /dev/null)
+    inrun -m "baselines.$mod" --help > /dev/null
 done
-MODEL="$(cd "$WORK/run" && "$V/python" -c "import baselines, pathlib; print(pathlib.Path(baselines.__file__).parent / 'models' / 'ppo_apf_residual.zip')")"
-(cd "$WORK/run" && env -u PYTHONPATH "$V/python" -m baselines.evaluate --policy apf --scenario paper_obstacle --episodes 1 \
-    --json apf.json --no-progress > /dev/null)
-(cd "$WORK/run" && env -u PYTHONPATH "$V/python" -m baselines.evaluate --policy "$MODEL" --scenario paper_obstacle --episodes 1 \
-    --json model.json --no-progress > /dev/null)
+MODEL="$(inrun -c "import baselines, pathlib; print(pathlib.Path(baselines.__file__).parent / 'models' / 'ppo_apf_residual.zip')")"
+inrun -m baselines.evaluate --policy apf --scenario paper_obstacle --episodes 1 --json apf.json --no-progress > /dev/null
+inrun -m baselines.evaluate --policy "$MODEL" --scenario paper_obstacle --episodes 1 --json model.json --no-progress \
+    > /dev/null
 "$V/python" - "$WORK/run" <<'EOF'
 import json, sys
 from pathlib import Path
@@ -74,3 +74,6 @@ for name in ("apf.json", "model.json"):
 print("wheel_smoke: CLIs --help; evaluate (apf and the shipped model, 1 episode of paper_obstacle): success 1.0")
 EOF
 step "passed"
+# A closing line in the form CI counts (any failure above has already stopped the script):
+# build and checks, install, API smoke, CLIs' --help, the two evaluations.
+echo "wheel_smoke: 5 passed, 0 failed"
