@@ -8,12 +8,15 @@ OUT     ?= results/paper
 RLLIB_VENV  ?= .venv-rllib
 RLLIB_STAMP := $(RLLIB_VENV)/.installed
 
-.PHONY: demo test check install bench reference clean help install-rllib test-rllib bench-rllib netns-tools
+.PHONY: demo test check install bench reference docs docs-build notebooks scenario-figures wheel-smoke clean help install-rllib test-rllib bench-rllib netns-tools
 
 help:
 	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures and a video of Fig. 10 to $(OUT)"
-	@echo "make test   - set up $(VENV), run the static checks (make check) and the whole test suite"
+	@echo "make test   - set up $(VENV), the static checks (make check), the whole test suite (docs build and notebook checks in it), the RLlib tests in their own venv, then the wheel smoke test"
 	@echo "make check  - the layering contract (import-linter), ruff lint and format, mypy"
+	@echo "make docs   - serve the documentation site locally (mkdocs serve; make docs-build: build it into site/)"
+	@echo "make notebooks - execute notebooks/*.ipynb and store their outputs in place"
+	@echo "make wheel-smoke - build the sdist and wheel, install the wheel in a fresh venv outside the repository, smoke-test it"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
 	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"
 	@echo "make test-rllib - set up $(RLLIB_VENV) (Ray RLlib), run tests/test_rllib.py (Ray in a loopback-only network namespace)"
@@ -26,7 +29,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev]"
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev,docs]"
 	$(BIN)/python -m formation_env.warmup
 	touch $(STAMP)
 
@@ -45,6 +48,7 @@ check: $(STAMP)
 test: check
 	$(BIN)/python -m pytest -n 2 tests
 	$(MAKE) test-rllib
+	PY=$(BIN)/python bash .ci/wheel_smoke.sh
 
 $(RLLIB_VENV)/bin/python:
 	$(PY) -m venv $(RLLIB_VENV)
@@ -74,5 +78,20 @@ bench: $(STAMP)
 reference: $(STAMP)
 	$(BIN)/python -m baselines.reference_scores --episodes 500 --out docs/reference_scores
 
+docs: $(STAMP)
+	$(BIN)/python -m mkdocs serve
+
+docs-build: $(STAMP)
+	$(BIN)/python -m mkdocs build --strict
+
+scenario-figures: $(STAMP)
+	$(BIN)/python docs/scenario_figures.py
+
+notebooks: $(STAMP)
+	$(BIN)/python notebooks/execute.py
+
+wheel-smoke: $(STAMP)
+	PY=$(BIN)/python bash .ci/wheel_smoke.sh
+
 clean:
-	rm -rf $(VENV) $(RLLIB_VENV) results .pytest_cache
+	rm -rf $(VENV) $(RLLIB_VENV) results .pytest_cache site
