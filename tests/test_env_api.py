@@ -105,13 +105,17 @@ def test_spaces_and_observation_layout():
     np.testing.assert_allclose(o[0:3], slots[0, 0] - env.core.state[0, 0, :3], atol=1e-6)
     assert o[15] == pytest.approx(env.config.altitude, abs=1e-6)
     nb = env.layout.neighbors(o)
-    # Neighbours sorted by distance, present flags set, positions relative.
-    d = np.linalg.norm(nb[:, :3], axis=1)
-    present = nb[:, 6] == 1
-    assert np.all(np.diff(d[present]) >= 0)
-    for k in np.flatnonzero(present):
-        j = np.argmin(np.linalg.norm(env.core.state[0, :, :3] - env.core.state[0, 0, :3] - nb[k, :3], axis=1))
-        assert j != 0
+    # The neighbour slots hold the other quadrotors within the sensing radius, nearest first, as
+    # positions and velocities relative to quad_0; the rest are empty.
+    state = env.core.state[0]
+    rel = state[1:, :3] - state[0, :3]
+    dist = np.linalg.norm(rel, axis=1)
+    seen = np.argsort(dist, kind="stable")[dist[np.argsort(dist, kind="stable")] <= env.config.sensing_radius]
+    assert len(seen) >= 1
+    np.testing.assert_array_equal(nb[:, 6], np.r_[np.ones(len(seen)), np.zeros(3 - len(seen))])
+    np.testing.assert_allclose(nb[: len(seen), :3], rel[seen], atol=1e-6)
+    np.testing.assert_allclose(nb[: len(seen), 3:6], state[1:, 3:6][seen] - state[0, 3:6], atol=1e-6)
+    assert np.all(nb[len(seen):] == 0)
     assert env.state().shape == env.state_space.shape
 
 

@@ -82,3 +82,18 @@ def test_collision_geometry_in_the_step():
               - 0.3 for i in range(3)]
     for i, a in enumerate(env.possible_agents):
         assert info[a]["clearance"] == pytest.approx(min(expect[i], others[i]), abs=0.02)
+        assert not (info[a]["agent_collision"] or info[a]["crashed"] or info[a]["obstacle_collision"])
+    # Contact: quad_1 put 0.2 m from quad_0 (closer than two radii, 0.3 m) touches it, and both end.
+    env.reset(seed=0)
+    env.core.state[0, 1, :3] = env.core.state[0, 0, :3] + [0.2, 0.0, 0.0]
+    env.core.state[0, 1, 3:] = env.core.state[0, 0, 3:]
+    obs, rew, term, trunc, info = env.step({a: np.zeros(3) for a in env.agents})
+    assert info["quad_0"]["agent_collision"] and info["quad_1"]["agent_collision"]
+    assert term["quad_0"] and term["quad_1"] and not term["quad_2"]
+    assert info["quad_0"]["clearance"] < 0
+    # Crash: quad_2 falling at 3 m/s from 0.1 m reaches the ground within the step.
+    env.reset(seed=0)
+    env.core.state[0, 2, 2], env.core.state[0, 2, 5] = 0.1, -3.0
+    obs, rew, term, trunc, info = env.step({a: np.zeros(3) for a in env.agents})
+    assert info["quad_2"]["crashed"] and term["quad_2"] and not info["quad_2"]["agent_collision"]
+    assert not term["quad_0"] and not term["quad_1"]

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -60,9 +61,17 @@ def test_cli_writes_model_config_checkpoints_and_logs(tmp_path):
     assert res["summary"]["success"]["n"] == 2
 
 
-def test_a_model_without_its_json_is_refused(tmp_path):
+def test_a_missing_model_is_refused(tmp_path):
     with pytest.raises(FileNotFoundError, match="no model"):
         load_meta(str(tmp_path / "nothing.zip"))
+
+
+@pytest.mark.skipif(not os.path.exists(SHIPPED), reason="no shipped model")
+def test_a_model_without_its_json_is_refused(tmp_path):
+    lone = tmp_path / "lone.zip"
+    shutil.copyfile(SHIPPED, lone)
+    with pytest.raises(FileNotFoundError, match=r"has no .*lone\.json"):
+        load_meta(str(lone))
 
 
 @pytest.mark.skipif(not os.path.exists(SHIPPED), reason="no shipped model")

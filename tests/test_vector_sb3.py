@@ -12,6 +12,7 @@ import formation_env
 from formation_env.config import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.kernels import PARALLEL_THRESHOLD
+from formation_env.kernels import records as R
 from formation_env.sb3 import make_vec_env
 from formation_env.vector import FormationGymEnv, FormationVectorEnv
 from test_env_api import MODEL_SCENARIOS, MODEL_SETTINGS  # the shipped model's settings, from its JSON
@@ -80,7 +81,8 @@ def test_step_bookkeeping_matches_a_numpy_recount():
         r = core.step(act)
         obs = r.obs
         assert np.array_equal(r.active, alive)
-        step_flags = (r.obstacle_collision * 1 | r.agent_collision * 2 | r.crashed * 4 | r.out_of_bounds * 8)
+        step_flags = (r.obstacle_collision * R.FLAG_OBSTACLE | r.agent_collision * R.FLAG_AGENT | r.crashed * R.FLAG_CRASH
+                      | r.out_of_bounds * R.FLAG_OUT_OF_BOUNDS)
         assert np.array_equal(r.terminated, step_flags != 0) and not np.any(r.terminated & ~alive)
         flags |= step_flags
         alive &= ~r.terminated
