@@ -289,7 +289,7 @@ class _Painter:
         self.side_pad = 8 * ss
         self.sz = (o.side_height * ss - 2 * self.side_pad) / (self.z1 - self.z0)
 
-    def xy(self, x, y):
+    def xy(self, x: Any, y: Any) -> tuple[Any, Any]:
         return (np.asarray(x) - self.x0) * self.s, (self.y1 - np.asarray(y)) * self.sy
 
     def xz(self, x, z):
@@ -312,7 +312,7 @@ def draw_scene(scene: Scene, options: RenderOptions | None = None) -> NDArray[np
     thin = max(ss, 1)
     # A marker no smaller than a few pixels, smaller when there are hundreds of quadrotors.
     min_r = (1.6 if n > 64 else 2.6) * ss
-    r_px = max(scene.quad_radius * p.s, min_r)
+    r_px: float = max(scene.quad_radius * p.s, min_r)
 
     def circle(cx, cy, r, **kw):
         d.ellipse((cx - r, cy - r, cx + r, cy + r), **kw)
@@ -328,11 +328,11 @@ def draw_scene(scene: Scene, options: RenderOptions | None = None) -> NDArray[np
     if o.show_leader and len(scene.path_xy) > 1:
         px, py = p.xy(scene.path_xy[:, 0], scene.path_xy[:, 1])
         pts = list(zip(px.tolist(), py.tolist()))
-        for k in range(0, len(pts) - 1, 8):
-            d.line(pts[k : k + 5], fill=o.path, width=thin)
+        for q in range(0, len(pts) - 1, 8):
+            d.line(pts[q : q + 5], fill=o.path, width=thin)
     alive = np.asarray(scene.alive, dtype=bool)
     if o.show_sensing:
-        for i in np.flatnonzero(alive):
+        for i in np.flatnonzero(alive).tolist():
             cx, cy = p.xy(*scene.positions[i, :2])
             circle(cx, cy, scene.sensing_radius * p.s, outline=colors[i] + (90,), width=thin)
     # Trails: the last trail_seconds of positions, as lines.
@@ -534,8 +534,8 @@ class HumanViewer:
             raise ImportError('render_mode="human" needs matplotlib: pip install "formation_env[figures]"') from e
         self._plt = plt
         self.fps = fps
-        self.fig = None
-        self.im = None
+        self.fig: Any = None
+        self.im: Any = None
 
     def show(self, frame: NDArray[np.uint8]) -> None:
         plt = self._plt
@@ -630,7 +630,7 @@ class VideoWriter:
         self.path = path
         self.frames = 0
         self._gif: list[NDArray[np.uint8]] | None = None
-        self._mp4 = None
+        self._mp4: Any = None
         self._shape: tuple[int, ...] | None = None
         if path.lower().endswith(".mp4") and not ffmpeg_available():
             self.path = os.path.splitext(path)[0] + ".gif"
@@ -697,7 +697,7 @@ def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors:
     if not 2 <= int(colors) <= 255:
         raise ValueError(f"colors = {colors!r} is invalid; valid: an integer from 2 to 255 (one index stays free "
                          f"for transparency)")
-    fixed = list(dict.fromkeys([tuple(c) for c in keep] + [_lighter(tuple(c), 0.35) for c in keep]))
+    fixed = list(dict.fromkeys([tuple(c) for c in keep] + [_lighter((c[0], c[1], c[2]), 0.35) for c in keep]))
     fixed = fixed[: max(int(colors) // 2, 0)]
     k = max(len(frames) // 8, 1)
     sample = np.concatenate([frames[i] for i in range(0, len(frames), k)][:8], axis=0)
@@ -741,7 +741,7 @@ class EpisodeRecorder:
         self._finished: set[int] = set()
         self._trails: dict[int, list[NDArray]] = {}
         self._next: dict[int, float] = {}
-        self._core = None
+        self._core: Any = None
 
     def begin(self, core, seeds: Sequence[int]) -> None:
         """Start recording the environments of ``core`` (just reset) whose seed has a sink."""

@@ -42,7 +42,7 @@ except ImportError as e:  # pragma: no cover - depends on the environment
     raise ImportError("formation_env.rllib needs Ray RLlib: pip install 'formation_env[rllib]' "
                       f"(ray[rllib] and torch); importing it failed with: {e}") from e
 
-from formation_env.config import make_config
+from formation_env.scenarios import make_config
 from formation_env.core import METRICS, FormationCore
 from formation_env.render import core_frame
 

@@ -140,7 +140,9 @@ class FormationVectorEnv(VectorEnv):
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
-            seeds = [V.seed(seed) + i for i in range(self.num_envs)]
+            first = int(seed)
+            V.seed(first)  # non-negative, or a clear error
+            seeds = [first + i for i in range(self.num_envs)]
         else:
             if isinstance(seed, (str, bytes)) or not isinstance(seed, (list, tuple, np.ndarray)):
                 raise V.SeedTypeError(f"seed must be None or a non-negative integer (or a list of {self.num_envs} "
