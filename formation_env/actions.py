@@ -56,7 +56,8 @@ class ActionType:
 
     def observed(self, obs: NDArray[np.float32], cache: Any, envs: Any, config: Any) -> None:
         """A new observation (len(envs), N, D) of environments ``envs`` was made: fill in the
-        entries the action type owns and update ``cache`` for them."""
+        entries the action type owns and update ``cache`` for them (None: a look that changes
+        nothing, as :meth:`formation_env.core.FormationCore.observe`)."""
 
     def kernel_actions(self, actions: NDArray[np.float64], cache: Any, config: Any) -> NDArray[np.float64]:
         """The checked actions (B, N, A) as the kernel's per-agent inputs (B N, A')."""
@@ -157,7 +158,7 @@ class APFResidualAction(ActionType):
         return ResidualCache(np.zeros((b, n, 3)), np.zeros((b, n), dtype=bool), np.zeros((b, n, r, 2)),
                              np.zeros((b, n, r)), np.zeros((b, n, r), dtype=bool))
 
-    def observed(self, obs: NDArray[np.float32], cache: ResidualCache, envs: Any, config: Any) -> None:
+    def observed(self, obs: NDArray[np.float32], cache: ResidualCache | None, envs: Any, config: Any) -> None:
         """The base setpoint and the gate of each observation, written into its guidance entries
         (agents not sensed, all-zero observations, get a zero setpoint and no correction)."""
         layout = config.observation_layout
@@ -167,7 +168,8 @@ class APFResidualAction(ActionType):
         low, high = layout.limits
         obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
         obs[..., g.start + 3] = acts
-        cache.store(envs, base, acts, reps)
+        if cache is not None:
+            cache.store(envs, base, acts, reps)
 
     def kernel_actions(self, actions: NDArray[np.float64], cache: ResidualCache, config: Any) -> NDArray[np.float64]:
         """The base setpoint from the observation the agents just had, corrected where the gate

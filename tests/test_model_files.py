@@ -171,8 +171,8 @@ def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path):
 
 def test_evaluate_reports_a_broken_model_in_one_line(model, capsys):
     rewrite_meta(model, algo="sac")
-    with pytest.raises(SystemExit) as e:
-        ev.main(["--policy", model, "--scenario", "wall", "--episodes", "1", "--no-progress"])
-    assert e.value.code == 2
+    # An expected failure: one line on stderr and exit status 1 (baselines.cli.run), no traceback.
+    assert ev.main(["--policy", model, "--scenario", "wall", "--episodes", "1", "--no-progress"]) == 1
     err = capsys.readouterr().err
-    assert "Traceback" not in err and "m.json: names algo 'sac'" in err.strip().splitlines()[-1]
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "m.json: names algo 'sac'" in err

@@ -17,7 +17,7 @@ from baselines import evaluate as ev
 from baselines.registry import make_policy
 from formation_env import render as R
 from formation_env.core import FormationCore
-from formation_env.config import make_config
+from formation_env.scenarios import make_config
 from formation_env.vector import FormationVectorEnv
 
 SMALL = R.RenderOptions(width=200, side_height=60, font_size=8)

@@ -180,7 +180,7 @@ def test_export_is_the_checkpointed_module(trained_one):
     policy rejects a config whose observation it was not trained on."""
     _, out, _ = trained_one
     from baselines.rllib_policy import RLlibPolicy
-    from formation_env.config import make_config
+    from formation_env.scenarios import make_config
 
     meta = json.load(open(os.path.join(out, "policy.json")))
     cfg = make_config("paper_obstacle", **meta["env"])
