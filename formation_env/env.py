@@ -12,16 +12,28 @@ from pettingzoo import ParallelEnv
 
 from formation_env.config import FormationConfig, make_config, to_dict
 from formation_env.core import FormationCore
+from formation_env.infos import EPISODE_KEY, start_measures
 from formation_env.render import RenderMixin
 from formation_env.rewards import TERMS
 
 RENDER_MODES = ("human", "rgb_array")
+# "dynamic": PettingZoo's convention, an agent leaves env.agents when its episode ends; "fixed":
+# it stays, as a placeholder, until the whole episode ends (see the class docstring).
+AGENT_SETS = ("dynamic", "fixed")
 
 
 # StepResult fields reported per agent in its info, under the same names (in the order of
 # StepResult.real's rows 0-1 and StepResult.events' rows 1-4).
 _AGENT_INFO = ("slot_error", "clearance", "obstacle_collision", "agent_collision", "crashed", "out_of_bounds")
 _INFO_KEYS = ("reward_terms",) + _AGENT_INFO
+
+
+def _placeholder_info(slot_error: float, clearance: float, active: bool) -> dict[str, Any]:
+    """An info with every step key: zero reward terms, no event, the given measures."""
+    info: dict[str, Any] = dict.fromkeys(_INFO_KEYS, False)
+    info["reward_terms"] = dict.fromkeys(TERMS, 0.0)
+    info["slot_error"], info["clearance"], info["active"] = slot_error, clearance, active
+    return info
 
 
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
@@ -117,14 +129,36 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     contact is tested at every physics step, agent contact at the end of each agent step), hits the
     ground or flips past 90 degrees, or leaves ``bounds``; it then leaves ``env.agents``, stays where it
     ended and is no longer sensed by the others. All agents are *truncated* after
-    ``episode_seconds`` (35 s in the paper's scenarios).
+    ``episode_seconds`` (35 s in the paper's scenarios). The episode is over when ``env.agents``
+    is empty; ``step()`` then returns five empty dicts and changes nothing (as PettingZoo's own
+    ``aec_to_parallel`` envs do, and as SuperSuit's ``black_death_v3`` needs to end an episode):
+    call ``reset()``.
+
+    With ``agent_set="fixed"``, an agent whose episode has ended stays in ``env.agents`` until the
+    whole episode ends (every agent terminated, or the time limit), for clients that need every
+    agent at every step (SuperSuit's vector envs without ``black_death``, AgileRL, TorchRL with
+    ``done_on_any=False``, Tianshou). In the step in which its episode ends it reports as usual
+    (its last observation, its reward, ``terminated``); at every later step it gets a zero
+    observation, zero reward, ``terminated=True``, ``truncated=False`` and an info with zero
+    reward terms, no events, ``slot_error`` and ``clearance`` 0 and ``active=False``; its actions
+    are ignored. The default,
+    ``"dynamic"``, is PettingZoo's: the agent leaves ``env.agents``.
 
     ## Info
 
     ``info[agent]``: ``reward_terms``, ``slot_error`` (m), ``clearance`` (m, to the nearest obstacle
     or quadrotor surface), ``obstacle_collision``, ``agent_collision``, ``crashed``,
-    ``out_of_bounds``; at the end of the episode also ``episode`` (success, collisions, formation
-    RMSE, final formation error, minimum clearance, time to goal, return, length).
+    ``out_of_bounds``, ``active`` (the agent flew in this step: False only for the placeholders of
+    ``agent_set="fixed"``); at the end of the episode also ``formation_episode`` (success,
+    collisions, formation RMSE, final formation error, minimum clearance, time to goal, return,
+    length), for every agent in the final step. ``info["episode"]`` is not used: it belongs to
+    Gymnasium's and SB3's episode-statistics wrappers.
+
+    ``reset()`` returns infos with the same keys as a step's (all but ``formation_episode``), with
+    a fresh episode's values: every reward term 0, no event (all flags False), ``active`` True,
+    and the start's ``slot_error`` and ``clearance`` (``inf`` when there is nothing to clear),
+    measured as a step measures them. So clients that build an info spec from the reset
+    (TorchRL) keep the step infos.
 
     ## Arguments
 
@@ -133,18 +167,23 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     ``formation``, ``leader_path``, ``obstacles=[(x, y, r), ...]``, ``sensing_radius``,
     ``action_type``, ``sim_dt``, ``ctrl_dt``, ``episode_seconds``, ``reward``, ... Unknown keys raise.
     ``render_mode``: ``"rgb_array"`` (a top-down frame) or ``"human"`` (a matplotlib window).
+    ``agent_set``: ``"dynamic"`` (default, PettingZoo's) or ``"fixed"`` (see Episode End).
 
-    ``step(actions)`` needs an action for every agent in ``env.agents``; an unknown agent name, a
+    ``step(actions)`` needs an action for every agent that is flying; an unknown agent name, a
     missing agent, a wrong shape or a NaN/inf value raises; actions for agents whose episode has
-    already ended are ignored.
+    already ended are ignored (not checked).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "name": "formation_v0", "is_parallelizable": True,
                 "render_fps": 10}
 
-    def __init__(self, scenario: str | None = None, render_mode: str | None = None, **overrides: Any):
+    def __init__(self, scenario: str | None = None, render_mode: str | None = None, agent_set: str = "dynamic",
+                 **overrides: Any):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
+        if agent_set not in AGENT_SETS:
+            raise ValueError(f"unknown agent_set {agent_set!r}; valid: {list(AGENT_SETS)}")
+        self.agent_set = agent_set
         self.config: FormationConfig = make_config(scenario, **overrides)
         self.render_mode = render_mode
         self.core = FormationCore(self.config, num_envs=1)
@@ -183,26 +222,29 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         self._trail = [self.core.state[0, :, 0:3].copy()]
         if self.render_mode == "human":
             self.render()
+        slot_error, clearance = (v[0].tolist() for v in start_measures(self.core, [0]))
         return ({a: obs[i] for i, a in enumerate(self.agents)},
-                {a: {} for a in self.agents})
+                {a: _placeholder_info(slot_error[i], clearance[i], True) for i, a in enumerate(self.agents)})
 
     # -------------------------------------------------------------------- step
     def step(self, actions: dict[str, Any]):
-        if not self.agents:
-            raise RuntimeError("the episode is over (no agent left): call reset() before step()")
+        if not self.agents:  # the episode is over: nothing acts, nothing changes (see Episode End)
+            return {}, {}, {}, {}, {}
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         for a in actions:
             self._check_agent(a)
-        missing = [a for a in self.agents if a not in actions]
+        alive = self.core.alive[0].tolist()
+        flying = [a for a in self.agents if alive[self._index[a]]]
+        missing = [a for a in flying if a not in actions]
         if missing:
             raise ValueError(f"no action for live agent(s) {missing}; every agent in env.agents needs one")
         dim = self.core.action_dim
         batch = np.zeros((1, self.num_agents_total, dim))
-        for a in self.agents:  # actions for agents whose episode has ended are ignored
+        for a in flying:  # actions for agents whose episode has ended are ignored
             batch[0, self._index[a]] = check_action(a, actions[a], dim)
         if not np.isfinite(batch).all():  # name the agent
-            for a in self.agents:
+            for a in flying:
                 if not np.isfinite(batch[0, self._index[a]]).all():
                     raise ValueError(f"action for {a} contains NaN or infinite values: {batch[0, self._index[a]].tolist()}")
         r = self.core.step(batch)
@@ -217,19 +259,29 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         truncated = bool(r.truncated[0])
         per_agent = list(zip(zip(*terms), slot_error, clearance, *flags))
         obs0 = r.obs[0]
+        flew = r.active[0].tolist()
         for a in acting:
             i = self._index[a]
-            obs[a] = obs0[i]
-            rew[a] = reward[i]
-            term[a] = terminated[i]
-            trunc[a] = truncated and not term[a]
-            row = per_agent[i]
-            info = dict(zip(_INFO_KEYS, row))
-            info["reward_terms"] = dict(zip(TERMS, row[0]))
+            if flew[i]:
+                obs[a] = obs0[i]
+                rew[a] = reward[i]
+                term[a] = terminated[i]
+                trunc[a] = truncated and not term[a]
+                row = per_agent[i]
+                info = dict(zip(_INFO_KEYS, row))
+                info["reward_terms"] = dict(zip(TERMS, row[0]))
+                info["active"] = True
+            else:  # agent_set="fixed": a placeholder for an agent whose episode ended before
+                obs[a] = np.zeros_like(obs0[i])
+                rew[a], term[a], trunc[a] = 0.0, True, False
+                info = _placeholder_info(0.0, 0.0, False)
             if episode is not None:
-                info["episode"] = episode
+                info[EPISODE_KEY] = episode
             infos[a] = info
-        self.agents = [a for a in acting if not (term[a] or trunc[a])]
+        if self.agent_set == "fixed":
+            self.agents = [] if r.done[0] else acting
+        else:
+            self.agents = [a for a in acting if not (term[a] or trunc[a])]
         self._trail.append(self.core.state[0, :, 0:3].copy())
         if self.render_mode == "human":
             self.render()

@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from formation_env.config import make_config
 from formation_env.core import FormationCore
+from formation_env.infos import EPISODE_KEY
 from formation_env.render import core_frame
 from formation_env.vector import check_batch_actions
 
@@ -169,7 +170,7 @@ class FormationVecEnv(VecEnv):
             ended_envs = np.flatnonzero(env_done)
             for e, metrics in zip(ended_envs.tolist(), self.core.episode_metrics_of(ended_envs)):
                 for k in range(e * n, (e + 1) * n):
-                    infos[k]["formation_episode"] = metrics
+                    infos[k][EPISODE_KEY] = metrics
             # The reset rows replace theirs in these observations (the terminal ones are copied above).
             obs = self.core.reset(mask=env_done, in_place=True).reshape(self.num_envs, -1)
         return obs, rewards, dones, infos

@@ -8,11 +8,19 @@ The joint agent observes every quadrotor's observation, concatenated (``N * D``)
 all of them (``N * A``, each quadrotor's action as in the PettingZoo env). Its reward is the mean
 of the quadrotors' rewards. The episode is *terminated* as soon as any quadrotor's is (a
 collision, crash or leaving the bounds: the formation is lost) and *truncated* at the time limit.
-``info`` holds the reward terms (means over the quadrotors) and, at the end, ``episode`` metrics.
+``info`` holds the reward terms (means over the quadrotors), ``slot_error`` and ``clearance``
+(per quadrotor, m) and, at the end, the metrics of ``baselines.evaluate`` under
+``info["formation_episode"]``. ``reset()`` returns the same keys (but ``formation_episode``) with a
+fresh episode's values: zero reward terms, the start's slot errors and clearances.
+``info["episode"]`` is left to ``gymnasium.wrappers.RecordEpisodeStatistics`` and SB3's
+``Monitor``: both work on these envs, as does SB3 PPO on a plain ``SubprocVecEnv`` of them.
 
 The vector env steps all its environments in one call of the batched core and resets them in
 the same step (``metadata["autoreset_mode"] = SAME_STEP``): the observation returned for a
-finished environment is its next episode's first, and ``info["final_obs"]`` holds the last one.
+finished environment is its next episode's first, and ``info["final_obs"]`` holds the last one;
+``info["formation_episode"]`` (with its mask ``info["_formation_episode"]``) holds the finished
+episodes' metrics, one array per metric. Its reset infos are empty, like its step infos in a step
+where no episode ends.
 """
 
 from __future__ import annotations
@@ -27,7 +35,9 @@ from numpy.typing import NDArray
 
 from formation_env.config import make_config
 from formation_env.core import FormationCore, StepResult
+from formation_env.infos import EPISODE_KEY, start_measures
 from formation_env.render import RenderMixin, core_frame
+from formation_env.rewards import TERMS
 
 ENV_ID = "formation_env/Formation-v0"
 
@@ -65,6 +75,8 @@ class _Joint:
         truncated = r.truncated & ~terminated
         return r, obs, reward, terminated, truncated
 
+    term_names = TERMS
+
     @staticmethod
     def terms(r: StepResult, env: int) -> dict[str, float]:
         return {k: float(v[env].mean()) for k, v in r.terms.items()}
@@ -97,7 +109,9 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         self._trail = [self.core.state[0, :, 0:3].copy()]
         if self.render_mode == "human":
             self.render()
-        return obs, {}
+        slot_error, clearance = (v[0] for v in start_measures(self.core, [0]))
+        return obs, {"reward_terms": {k: 0.0 for k in self._joint.term_names},
+                     "slot_error": slot_error, "clearance": clearance}
 
     def step(self, action):
         if self._done:
@@ -107,7 +121,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
                                 "slot_error": r.slot_error[0].copy(), "clearance": r.clearance[0].copy()}
         self._done = bool(terminated[0] or truncated[0])
         if self._done:
-            info["episode"] = self.core.episode_metrics(0)
+            info[EPISODE_KEY] = self.core.episode_metrics(0)
         self._trail.append(self.core.state[0, :, 0:3].copy())
         if self.render_mode == "human":
             self.render()
@@ -158,11 +172,11 @@ class FormationVectorEnv(VectorEnv):
             infos["final_obs"] = final
             infos["_final_obs"] = done.copy()
             metrics = self.core.episode_metrics_of(idx)
-            infos["episode"] = {k: np.zeros(self.num_envs) for k in metrics[0]}
+            infos[EPISODE_KEY] = {k: np.zeros(self.num_envs) for k in metrics[0]}
             for e, m in zip(idx, metrics):
                 for k, v in m.items():
-                    infos["episode"][k][e] = v
-            infos["_episode"] = done.copy()
+                    infos[EPISODE_KEY][k][e] = v
+            infos["_" + EPISODE_KEY] = done.copy()
             obs = self.core.reset(mask=done, in_place=True).reshape(self.num_envs, -1)
         return obs, reward.astype(np.float64), terminated, truncated, infos
 

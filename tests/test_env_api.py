@@ -141,9 +141,9 @@ def test_reward_terms_sum_to_the_reward_and_infos_carry_metrics():
             assert set(terms) == {"formation", "collision", "crash", "effort", "proximity"}
             assert rew[a] == pytest.approx(sum(terms.values()), abs=1e-9)
             assert np.isfinite(rew[a]) and np.all(np.isfinite(obs[a]))
-            if "episode" in info[a]:
+            if "formation_episode" in info[a]:
                 seen_end = True
-                ep = info[a]["episode"]
+                ep = info[a]["formation_episode"]
                 assert not any(np.isnan(v) for v in ep.values())
         if not env.agents:
             break
@@ -186,8 +186,12 @@ def test_crash_is_termination_and_time_limit_is_truncation():
     for _ in range(10):
         obs, rew, term, trunc, info = env.step({a: np.zeros(3) for a in env.agents})
     assert all(trunc.values()) and not any(term.values()) and env.agents == []
-    with pytest.raises(RuntimeError, match="reset"):
-        env.step({})
+    # The episode is over: step() returns empty dicts and changes nothing (PettingZoo's
+    # aec_to_parallel does the same; SuperSuit's black_death_v3 relies on it).
+    state = env.core.state.copy()
+    assert env.step({}) == ({}, {}, {}, {}, {})
+    assert env.step({"quad_0": np.zeros(3)}) == ({}, {}, {}, {}, {})
+    assert env.agents == [] and np.array_equal(env.core.state, state)
 
 
 def test_out_of_range_actions_are_clipped():

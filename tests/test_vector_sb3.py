@@ -149,7 +149,7 @@ def test_gymnasium_vector_env_resets_in_the_same_step():
     for t in range(10):
         obs, rew, term, trunc, info = envs.step(np.zeros((3, 9)))
     assert trunc.all() and not term.any()
-    assert info["_final_obs"].all() and info["episode"]["length"].tolist() == [10.0] * 3
+    assert info["_final_obs"].all() and info["formation_episode"]["length"].tolist() == [10.0] * 3
     assert not np.array_equal(info["final_obs"][0], obs[0])
     # The returned observation is the next episode's first (the slot error back at its start value).
     np.testing.assert_allclose(np.abs(obs[:, 0]).max(), np.abs(obs0[:, 0]).max(), rtol=0.2)
@@ -168,7 +168,7 @@ def test_joint_env_terminates_when_any_quadrotor_is_lost():
         obs, rew, term, trunc, info = env.step(a)
         if term or trunc:
             break
-    assert term and not trunc and info["episode"]["crashes"] == 1.0
+    assert term and not trunc and info["formation_episode"]["crashes"] == 1.0
     with pytest.raises(RuntimeError, match="reset"):
         env.step(a)
 
