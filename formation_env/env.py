@@ -135,14 +135,19 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     call ``reset()``.
 
     With ``agent_set="fixed"``, an agent whose episode has ended stays in ``env.agents`` until the
-    whole episode ends (every agent terminated, or the time limit), for clients that need every
-    agent at every step (SuperSuit's vector envs without ``black_death``, AgileRL, TorchRL with
-    ``done_on_any=False``, Tianshou). In the step in which its episode ends it reports as usual
-    (its last observation, its reward, ``terminated``); at every later step it gets a zero
-    observation, zero reward, ``terminated=True``, ``truncated=False`` and an info with zero
-    reward terms, no events, ``slot_error`` and ``clearance`` 0 and ``active=False``; its actions
-    are ignored. The default,
-    ``"dynamic"``, is PettingZoo's: the agent leaves ``env.agents``.
+    whole episode ends (every agent ended, or the time limit), for clients that need every agent
+    at every step (SuperSuit's vector envs without ``black_death``, AgileRL, TorchRL with
+    ``done_on_any=False``, Tianshou). In the step in which it crashes or collides it reports its
+    last observation, its reward and the event in its info; at every later step it is a
+    placeholder: zero observation, zero reward, an info with zero reward terms, no events,
+    ``slot_error`` and ``clearance`` 0 and ``active=False``; its actions are ignored. Its
+    ``terminated`` is reported True in the step in which the whole episode ends, with every
+    other agent's end (``terminated`` or ``truncated``), and False before: PettingZoo's API
+    (``parallel_api_test``) has an agent that reports an end leave ``env.agents``. So the
+    placeholder is an absorbing state worth zero (zero reward until a terminal end), which a
+    learner that bootstraps values learns as such; ``info["active"]`` masks it out for one that
+    prefers to. The default, ``"dynamic"``, is PettingZoo's: the agent reports ``terminated`` in
+    the step it ends and leaves ``env.agents``.
 
     ## Info
 
@@ -279,7 +284,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
                 info[EPISODE_KEY] = episode
             infos[a] = info
         if self.agent_set == "fixed":
-            self.agents = [] if r.done[0] else acting
+            if r.done[0]:
+                self.agents = []
+            else:  # nobody reports an end before the whole episode's (see Episode End)
+                term = dict.fromkeys(acting, False)
         else:
             self.agents = [a for a in acting if not (term[a] or trunc[a])]
         self._trail.append(self.core.state[0, :, 0:3].copy())
