@@ -1,6 +1,6 @@
 import math
 
-from conftest import load_example, require
+from compat_helpers import load_example, require
 
 from formation_env.core import METRICS
 

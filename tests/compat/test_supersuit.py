@@ -1,7 +1,7 @@
 import math
 
 import numpy as np
-from conftest import load_example, require
+from compat_helpers import load_example, require
 
 import formation_env
 from formation_env.core import METRICS
