@@ -39,8 +39,9 @@ class FlatInfo(BaseParallelWrapper):
     step that ends the episode; the ``bool`` flags stay ``bool``."""
 
     def __init__(self, env: FormationParallelEnv):
-        if not isinstance(env.unwrapped, FormationParallelEnv):
-            raise TypeError(f"FlatInfo wraps a FormationParallelEnv, got {type(env.unwrapped).__name__}")
+        base = getattr(env, "unwrapped", env)
+        if not isinstance(base, FormationParallelEnv):
+            raise TypeError(f"FlatInfo wraps a FormationParallelEnv, got {type(base).__name__}")
         super().__init__(env)
         self._pending = {f"{EPISODE_KEY}/{m}": 0.0 for m in METRICS}
 

@@ -197,3 +197,23 @@ def test_fixed_agent_set_still_requires_the_actions_of_flying_agents():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"no action for live agent\(s\) \['quad_2'\]"):
         env.step({"quad_0": np.zeros(3), "quad_1": np.zeros(3)})
+
+
+# ------------------------------------------------------------------- FlatInfo
+def test_flat_info_has_numbers_only_and_every_step_key_from_the_reset():
+    from formation_env.wrappers import FlatInfo
+
+    env = FlatInfo(formation_env.parallel_env(**_short(agent_set="fixed")))
+    _, infos = env.reset(seed=0)
+    keys = set(infos["quad_0"])
+    assert {f"reward_terms/{t}" for t in TERMS} | {f"formation_episode/{m}" for m in METRICS} <= keys
+    assert all(isinstance(v, (bool, float)) for i in infos.values() for v in i.values())
+    assert all(v == 0.0 for k, v in infos["quad_0"].items() if k.startswith(("reward_terms/", "formation_episode/")))
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.zeros(3) for a in env.agents})
+        for i in infos.values():
+            assert set(i) <= keys and all(isinstance(v, (bool, float)) for v in i.values())
+    assert infos["quad_0"]["formation_episode/length"] == 10.0
+    assert env.agents == [] and env.possible_agents == ["quad_0", "quad_1", "quad_2"]
+    with pytest.raises(TypeError, match="FlatInfo wraps a FormationParallelEnv"):
+        FlatInfo(object())
