@@ -8,7 +8,7 @@ OUT     ?= results/paper
 RLLIB_VENV  ?= .venv-rllib
 RLLIB_STAMP := $(RLLIB_VENV)/.installed
 
-.PHONY: demo test check install bench reference docs docs-build notebooks scenario-figures wheel-smoke clean help install-rllib test-rllib bench-rllib netns-tools
+.PHONY: demo test check install bench reference docs docs-build notebooks scenario-figures wheel-smoke clean help install-rllib test-rllib bench-rllib netns-tools compat
 
 help:
 	@echo "make demo   - set up $(VENV), fly the paper's scenarios with the APF baseline, write figures and a video of Fig. 10 to $(OUT)"
@@ -21,6 +21,7 @@ help:
 	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"
 	@echo "make test-rllib - set up $(RLLIB_VENV) (Ray RLlib), run tests/test_rllib.py (Ray in a loopback-only network namespace)"
 	@echo "make bench-rllib - RLlib sampling throughput, 1 and 2 env runners (bench/rllib_sampling.py)"
+	@echo "make compat - the AgileRL and BenchMARL recipes' smoke tests, each in its own venv (.venv-agilerl, .venv-benchmarl)"
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -29,7 +30,7 @@ $(BIN)/python:
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev,docs]"
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev,docs,compat]"
 	$(BIN)/python -m formation_env.warmup
 	touch $(STAMP)
 
@@ -38,39 +39,8 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/python -m baselines.reproduce_paper --out $(OUT)
 
-# Static checks first (seconds): the layering contract, lint and format, types; then the tests.
-check: $(STAMP)
-	$(BIN)/lint-imports
-	$(BIN)/ruff check formation_env baselines bench tests
-	$(BIN)/ruff format --check formation_env baselines bench tests
-	$(BIN)/mypy
-
-test: check
-	$(BIN)/python -m pytest -n 2 tests
-	$(MAKE) test-rllib
-	PY=$(BIN)/python bash .ci/wheel_smoke.sh
-
-$(RLLIB_VENV)/bin/python:
-	$(PY) -m venv $(RLLIB_VENV)
-
-$(RLLIB_STAMP): $(RLLIB_VENV)/bin/python pyproject.toml
-	$(RLLIB_VENV)/bin/python -m pip install -q --upgrade pip
-	$(RLLIB_VENV)/bin/python -m pip install -q torch==2.13.0
-	$(RLLIB_VENV)/bin/python -m pip install -q -e ".[rllib,baselines,dev]"
-	touch $(RLLIB_STAMP)
-
-install-rllib: $(RLLIB_STAMP)
-
-# Every run that starts Ray goes through bench/ray_netns.sh (unshare -n, lo up): util-linux and iproute2.
-netns-tools:
-	@command -v unshare >/dev/null && command -v ip >/dev/null || \
-		(apt-get update -q && apt-get install -y -q util-linux iproute2)
-
-test-rllib: $(RLLIB_STAMP) netns-tools
-	$(RLLIB_VENV)/bin/python -m pytest tests/test_rllib.py -q
-
-bench-rllib: $(RLLIB_STAMP) netns-tools
-	bench/ray_netns.sh $(RLLIB_VENV)/bin/python bench/rllib_sampling.py --json bench/rllib_sampling.json
+	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev,docs,compat]"
+	$(BIN)/python -m formation_env.warmup
 
 bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
@@ -93,5 +63,17 @@ notebooks: $(STAMP)
 wheel-smoke: $(STAMP)
 	PY=$(BIN)/python bash .ci/wheel_smoke.sh
 
+# Libraries whose pins clash with the main environment, one venv each; CPU torch first there too.
+.venv-%/.installed: pyproject.toml
+	$(PY) -m venv .venv-$*
+	.venv-$*/bin/python -m pip install -q --upgrade pip
+	.venv-$*/bin/python -m pip install -q torch==2.13.0
+	.venv-$*/bin/python -m pip install -q -e ".[$*]" "pytest>=8" "pytest-timeout>=2.2"
+	touch $@
+
+compat: .venv-agilerl/.installed .venv-benchmarl/.installed
+	FORMATION_COMPAT_REQUIRE=agilerl .venv-agilerl/bin/python -m pytest tests/compat/test_agilerl.py
+	FORMATION_COMPAT_REQUIRE=benchmarl .venv-benchmarl/bin/python -m pytest tests/compat/test_benchmarl.py
+
 clean:
-	rm -rf $(VENV) $(RLLIB_VENV) results .pytest_cache site
+	rm -rf $(VENV) $(RLLIB_VENV) .venv-agilerl .venv-benchmarl results .pytest_cache site
