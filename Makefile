@@ -39,8 +39,37 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/python -m baselines.reproduce_paper --out $(OUT)
 
-	$(BIN)/python -m pip install -q -e ".[train,baselines,figures,video,dev,docs,compat]"
-	$(BIN)/python -m formation_env.warmup
+# Static checks first (seconds): the layering contract, lint and format, types; then the tests.
+check: $(STAMP)
+	$(BIN)/lint-imports
+	$(BIN)/ruff check formation_env baselines bench tests examples
+	$(BIN)/ruff format --check formation_env baselines bench tests examples
+	$(BIN)/mypy
+
+# The compat smoke tests of the libraries installed here fail rather than skip (tests/compat).
+test: check
+	FORMATION_COMPAT_REQUIRE=stable_baselines3,supersuit,torchrl,tianshou $(BIN)/python -m pytest -n 2 tests
+	$(MAKE) test-rllib
+	PY=$(BIN)/python bash .ci/wheel_smoke.sh
+
+$(RLLIB_VENV)/bin/python:
+	$(PY) -m venv $(RLLIB_VENV)
+
+$(RLLIB_STAMP): $(RLLIB_VENV)/bin/python pyproject.toml
+	$(RLLIB_VENV)/bin/python -m pip install -q --upgrade pip
+	$(RLLIB_VENV)/bin/python -m pip install -q torch==2.13.0
+	$(RLLIB_VENV)/bin/python -m pip install -q -e ".[rllib,baselines,dev]"
+	touch $(RLLIB_STAMP)
+
+install-rllib: $(RLLIB_STAMP)
+
+# Every run that starts Ray goes through bench/ray_netns.sh (unshare -n, lo up): util-linux and iproute2.
+netns-tools:
+	@command -v unshare >/dev/null && command -v ip >/dev/null || \
+		(apt-get update -q && apt-get install -y -q util-linux iproute2)
+
+test-rllib: $(RLLIB_STAMP) netns-tools
+	$(RLLIB_VENV)/bin/python -m pytest tests/test_rllib.py -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
@@ -62,6 +91,9 @@ notebooks: $(STAMP)
 
 wheel-smoke: $(STAMP)
 	PY=$(BIN)/python bash .ci/wheel_smoke.sh
+
+bench-rllib: $(RLLIB_STAMP) netns-tools
+	bench/ray_netns.sh $(RLLIB_VENV)/bin/python bench/rllib_sampling.py --json bench/rllib_sampling.json
 
 # Libraries whose pins clash with the main environment, one venv each; CPU torch first there too.
 .venv-%/.installed: pyproject.toml

@@ -40,23 +40,28 @@ def main() -> int:
         where = Path(mod.__file__).resolve()
         check(repo not in where.parents, f"{mod.__name__} imported from the repository ({where}), not the wheel")
         check("site-packages" in where.parts, f"{mod.__name__} at {where}, not in site-packages")
-    check(formation_env.__version__ == importlib.metadata.version("formation_env") == args.version,
-          f"versions disagree: formation_env.__version__ {formation_env.__version__!r}, metadata "
-          f"{importlib.metadata.version('formation_env')!r}, wheel file {args.version!r}")
+    check(
+        formation_env.__version__ == importlib.metadata.version("formation_env") == args.version,
+        f"versions disagree: formation_env.__version__ {formation_env.__version__!r}, metadata "
+        f"{importlib.metadata.version('formation_env')!r}, wheel file {args.version!r}",
+    )
 
     # PettingZoo ParallelEnv with the paper's policy: the whole episode, no quadrotor lost.
     env = formation_env.parallel_env("paper_obstacle")
     policy = APFPDPolicy(env)
     obs, infos = env.reset(seed=0)
-    check(set(obs) == set(env.possible_agents) and all(np.isfinite(o).all() for o in obs.values()),
-          "reset observations")
+    check(
+        set(obs) == set(env.possible_agents) and all(np.isfinite(o).all() for o in obs.values()), "reset observations"
+    )
     steps, lost = 0, set()
     while env.agents and steps < 10_000:
         obs, rewards, terms, truncs, infos = env.step(policy(obs))
         lost |= {a for a, t in terms.items() if t}
         steps += 1
-    check(not env.agents and not lost, f"APF + PD on paper_obstacle: {steps} steps, agents left {env.agents}, "
-          f"lost {sorted(lost)}")
+    check(
+        not env.agents and not lost,
+        f"APF + PD on paper_obstacle: {steps} steps, agents left {env.agents}, lost {sorted(lost)}",
+    )
     env.close()
 
     # Gymnasium: the registered joint env, a few steps.
@@ -73,8 +78,10 @@ def main() -> int:
     cfg = formation_env.make_config("paper_obstacle", **load_meta(str(model))["env"])
     ep = run_episodes(SB3Policy(str(model), cfg), cfg, [10_000])[0]
     check(ep["success"] == 1.0 and ep["agents_collided"] == 0, f"shipped model on paper_obstacle: {ep}")
-    print(f"wheel_smoke: formation_env {formation_env.__version__} from {Path(formation_env.__file__).parent}; "
-          f"ParallelEnv + APF + PD {steps} steps, Gymnasium env, shipped model success {ep['success']:.0f}")
+    print(
+        f"wheel_smoke: formation_env {formation_env.__version__} from {Path(formation_env.__file__).parent}; "
+        f"ParallelEnv + APF + PD {steps} steps, Gymnasium env, shipped model success {ep['success']:.0f}"
+    )
     return 0
 
 

@@ -11,7 +11,8 @@ import contextlib
 import json
 import os
 import tempfile
-from typing import IO, Any, Callable
+from collections.abc import Callable
+from typing import IO, Any
 
 TEMP_SUFFIX = ".tmp"
 

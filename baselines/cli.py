@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from baselines.atomic import atomic_write_bytes
 from baselines.registry import POLICIES
@@ -61,12 +61,15 @@ def policy(text: str) -> str:
         if not os.path.isfile(text):
             raise argparse.ArgumentTypeError(f"no saved model at {text!r} (not a file)")
         return text
-    raise argparse.ArgumentTypeError(f"unknown policy {text!r}; valid: {', '.join(BASELINE_POLICIES)} or the path "
-                                     "of a saved SB3 model (.zip) or RLlib export (.pt2)")
+    raise argparse.ArgumentTypeError(
+        f"unknown policy {text!r}; valid: {', '.join(BASELINE_POLICIES)} or the path "
+        "of a saved SB3 model (.zip) or RLlib export (.pt2)"
+    )
 
 
 def listed(item: Callable[[str], str]) -> Callable[[str], list[str]]:
     """A comma-separated list, each item checked by ``item``; at least one."""
+
     def parse(text: str) -> list[str]:
         items = [t for t in text.split(",") if t]
         if not items:

@@ -3,7 +3,8 @@ action type (its :meth:`~formation_env.actions.ActionType.from_setpoint`)."""
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray

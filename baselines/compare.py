@@ -15,12 +15,20 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from baselines.evaluate import config_for, run_episodes
 from baselines.registry import make_policy
-from formation_env.render import (EpisodeRecorder, FrameList, RenderOptions, VideoWriter, check_video_path,
-                                  save_gif, side_by_side)
+from formation_env.render import (
+    EpisodeRecorder,
+    FrameList,
+    RenderOptions,
+    VideoWriter,
+    check_video_path,
+    save_gif,
+    side_by_side,
+)
 
 NAMES = {"apf": "APF + PD", "apf_los": "APF + line of sight", "pd": "PD only", "random": "random actions"}
 POLICIES = tuple(NAMES)
@@ -43,9 +51,19 @@ def outcome(ep: dict[str, Any]) -> str:
     return f"{head}; episode formation RMSE {ep['formation_rmse']:.2f} m"
 
 
-def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: int = 360, fps: float = 10.0,
-            speed: float = 2.0, colors: int = 96, labels: Sequence[str] | None = None,
-            options: RenderOptions | None = None, **overrides: Any) -> dict[str, Any]:
+def compare(
+    policies: Sequence[str],
+    scenario: str,
+    seed: int,
+    out: str,
+    width: int = 360,
+    fps: float = 10.0,
+    speed: float = 2.0,
+    colors: int = 96,
+    labels: Sequence[str] | None = None,
+    options: RenderOptions | None = None,
+    **overrides: Any,
+) -> dict[str, Any]:
     """Fly each policy on ``scenario`` (with config ``overrides``) from ``seed`` and write the
     side-by-side video ``out``; returns ``{"path", "frames", "bytes", "episodes": [metrics per
     policy], "note"}``."""
@@ -67,8 +85,9 @@ def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: 
         episodes.append(ep)
     hold = int(round(fps))  # a second on the last frame before the loop starts again
     panels = [list(p) + [p[-1]] * hold for p in panels]
-    frames = side_by_side(panels, [policy_label(p) for p in policies] if labels is None else list(labels),
-                          [outcome(e) for e in episodes])
+    frames = side_by_side(
+        panels, [policy_label(p) for p in policies] if labels is None else list(labels), [outcome(e) for e in episodes]
+    )
     note = None
     if out.lower().endswith(".gif"):
         save_gif(frames, out, fps, colors)
@@ -82,10 +101,16 @@ def compare(policies: Sequence[str], scenario: str, seed: int, out: str, width: 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.compare", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policies", required=True,
-                    help=f"comma-separated, at least two: {' | '.join(POLICIES)} | path of a saved SB3 model (.zip)")
+    ap = argparse.ArgumentParser(
+        prog="python -m baselines.compare",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--policies",
+        required=True,
+        help=f"comma-separated, at least two: {' | '.join(POLICIES)} | path of a saved SB3 model (.zip)",
+    )
     ap.add_argument("--scenario", default="wall", help="a name of formation_env.scenario_names()")
     ap.add_argument("--seed", type=int, default=0, help="the episode's seed (the same for every policy)")
     ap.add_argument("--out", required=True, help="the video to write: .gif or .mp4")
@@ -107,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     labels = None if args.labels is None else [s.strip() for s in args.labels.split(",")]
     if labels is not None and len(labels) != len(policies):
         ap.error(f"--labels: {len(policies)} policies need {len(policies)} labels, got {len(labels)}")
-    if not os.path.splitext(args.out)[1].lower() in (".gif", ".mp4"):
+    if os.path.splitext(args.out)[1].lower() not in (".gif", ".mp4"):
         ap.error(f"--out {args.out!r} must end in .gif or .mp4")
     if args.width < 64 or args.width % 2:
         ap.error(f"--width must be an even number of pixels, at least 64; got {args.width}")
@@ -117,8 +142,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--colors must be from 2 to 255; got {args.colors}")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     try:
-        res = compare(policies, args.scenario, args.seed, args.out, args.width, args.fps, args.speed, args.colors,
-                      labels)
+        res = compare(
+            policies, args.scenario, args.seed, args.out, args.width, args.fps, args.speed, args.colors, labels
+        )
     except (ValueError, TypeError, FileNotFoundError, ImportError) as e:
         ap.error(str(e))
     for p, e in zip(labels or [policy_label(p) for p in policies], res["episodes"]):

@@ -16,7 +16,8 @@ import json
 import math
 import os
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -26,8 +27,8 @@ from baselines.registry import make_policy
 from baselines.sb3_policy import load_meta
 from formation_env import validation as V
 from formation_env.config import FormationConfig, to_dict
-from formation_env.scenarios import make_config
 from formation_env.core import METRICS, FormationCore
+from formation_env.scenarios import make_config
 
 # Rates are proportions (Wilson interval); the rest are means (Student t interval).
 RATE_METRICS = ("success",)
@@ -55,8 +56,12 @@ def run_episodes(
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(seeds), desc=f"{getattr(policy, 'name', 'policy')} on {config.scenario}", unit="ep",
-                   file=sys.stderr)
+        bar = tqdm(
+            total=len(seeds),
+            desc=f"{getattr(policy, 'name', 'policy')} on {config.scenario}",
+            unit="ep",
+            file=sys.stderr,
+        )
     for start in range(0, len(seeds), batch_size):
         chunk = seeds[start : start + batch_size]
         core = FormationCore(config, num_envs=len(chunk))
@@ -66,15 +71,24 @@ def run_episodes(
         if recorder is not None:
             recorder.begin(core, chunk)
         finished: list[dict[str, Any] | None] = [None] * len(chunk)
-        traj = {"positions": [core.state[..., 0:3].copy()], "slots": [core.slots()[0]], "alive": [core.alive.copy()],
-                "time": [core.time().copy()]} if record else None
+        traj = (
+            {
+                "positions": [core.state[..., 0:3].copy()],
+                "slots": [core.slots()[0]],
+                "alive": [core.alive.copy()],
+                "time": [core.time().copy()],
+            }
+            if record
+            else None
+        )
         for _ in range(core.max_steps):
             try:
                 r = core.step(policy.act(obs))
             except V.ActionError as err:  # name the policy and the episode's seed
                 where = f" (seed {chunk[err.env_index]})" if err.env_index is not None else ""
-                raise V.ActionError(f"policy {getattr(policy, 'name', type(policy).__name__)!r}{where}: {err}",
-                                    err.env_index, err.agent) from None
+                raise V.ActionError(
+                    f"policy {getattr(policy, 'name', type(policy).__name__)!r}{where}: {err}", err.env_index, err.agent
+                ) from None
             obs = r.obs
             if recorder is not None:
                 recorder.capture(r)
@@ -188,9 +202,17 @@ def video_name(policy_name: str, scenario: str, seed: int) -> str:
     return f"{policy_stem(policy_name)}_{scenario}_seed{seed}"
 
 
-def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, progress: bool = False,
-             video_dir: str | None = None, video_episodes: int = 1, render_options: Any = None,
-             **overrides: Any) -> dict[str, Any]:
+def evaluate(
+    policy_name: str,
+    scenario: str,
+    episodes: int,
+    seed: int = 0,
+    progress: bool = False,
+    video_dir: str | None = None,
+    video_episodes: int = 1,
+    render_options: Any = None,
+    **overrides: Any,
+) -> dict[str, Any]:
     """Evaluate a named baseline or saved model; returns ``{"summary", "episodes", "config", ...}``
     (and ``"videos"``, the files written, with ``video_dir``: one for each of the first
     ``video_episodes`` episodes, at the env's ``render_fps``)."""
@@ -205,18 +227,29 @@ def evaluate(policy_name: str, scenario: str, episodes: int, seed: int = 0, prog
         from formation_env.render import EpisodeRecorder, VideoWriter
 
         os.makedirs(video_dir, exist_ok=True)
-        writers = {s: VideoWriter(os.path.join(video_dir, video_name(policy_name, scenario, s) + ".mp4"),
-                                  1.0 / cfg.agent_dt) for s in range(seed, seed + min(video_episodes, episodes))}
+        writers = {
+            s: VideoWriter(os.path.join(video_dir, video_name(policy_name, scenario, s) + ".mp4"), 1.0 / cfg.agent_dt)
+            for s in range(seed, seed + min(video_episodes, episodes))
+        }
         if render_options is None:
             from formation_env.render import RenderOptions
 
             render_options = RenderOptions(title=f"{policy_stem(policy_name)} on {scenario}")
         recorder = EpisodeRecorder(writers, render_options)
     eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder)
-    out = {"policy": policy_name, "scenario": scenario, "episodes_run": episodes, "seed": seed,
-           "summary": summarize(eps), "episodes": eps, "config": to_dict(cfg)}
+    out = {
+        "policy": policy_name,
+        "scenario": scenario,
+        "episodes_run": episodes,
+        "seed": seed,
+        "summary": summarize(eps),
+        "episodes": eps,
+        "config": to_dict(cfg),
+    }
     if writers is not None:
-        out["videos"] = [{"seed": s, "path": w.path, "frames": w.frames, "note": w.fallback} for s, w in writers.items()]
+        out["videos"] = [
+            {"seed": s, "path": w.path, "frames": w.frames, "note": w.fallback} for s, w in writers.items()
+        ]
     return out
 
 
@@ -224,17 +257,28 @@ PROG = "python -m baselines.evaluate"
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default="apf", type=cli.policy,
-                    help="apf | apf_los | pd | random | path of a saved SB3 model (.zip) or RLlib export (.pt2)")
-    ap.add_argument("--scenario", default="paper_obstacle", type=cli.scenario,
-                    help="a name of formation_env.scenario_names()")
-    ap.add_argument("--episodes", type=cli.positive_int, default=20,
-                    help="number of episodes (seeds seed .. seed+episodes-1)")
+    ap = cli.ArgumentParser(
+        prog=PROG, description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--policy",
+        default="apf",
+        type=cli.policy,
+        help="apf | apf_los | pd | random | path of a saved SB3 model (.zip) or RLlib export (.pt2)",
+    )
+    ap.add_argument(
+        "--scenario", default="paper_obstacle", type=cli.scenario, help="a name of formation_env.scenario_names()"
+    )
+    ap.add_argument(
+        "--episodes", type=cli.positive_int, default=20, help="number of episodes (seeds seed .. seed+episodes-1)"
+    )
     ap.add_argument("--seed", type=cli.non_negative_int, default=0, help="first seed")
-    ap.add_argument("--json", metavar="FILE", type=cli.output_file,
-                    help="write the summary and per-episode metrics here (its directory must exist)")
+    ap.add_argument(
+        "--json",
+        metavar="FILE",
+        type=cli.output_file,
+        help="write the summary and per-episode metrics here (its directory must exist)",
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--video", metavar="DIR", help="write an MP4 (GIF without ffmpeg) of the first episodes here")
     ap.add_argument("--video-episodes", type=int, metavar="K", help="how many episodes --video records (default 1)")
@@ -251,9 +295,20 @@ def _main(argv: Sequence[str] | None = None) -> int:
             import PIL  # noqa: F401  (frames)
         except ImportError:
             ap.error('--video needs Pillow and imageio-ffmpeg: pip install "formation_env[video]"')
-    res = evaluate(args.policy, args.scenario, args.episodes, args.seed, progress=not args.no_progress,
-                   video_dir=args.video, video_episodes=video_episodes)
-    print(format_table(res["summary"], f"{args.policy} on {args.scenario}, {args.episodes} episodes from seed {args.seed}"))
+    res = evaluate(
+        args.policy,
+        args.scenario,
+        args.episodes,
+        args.seed,
+        progress=not args.no_progress,
+        video_dir=args.video,
+        video_episodes=video_episodes,
+    )
+    print(
+        format_table(
+            res["summary"], f"{args.policy} on {args.scenario}, {args.episodes} episodes from seed {args.seed}"
+        )
+    )
     if args.json:
         cli.atomic_write(args.json, json.dumps(json_safe(res), indent=1))
         print(f"wrote {args.json}")

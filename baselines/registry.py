@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from baselines.apf_los import APFLOSPolicy
 from baselines.apf_pd import APFPDPolicy
@@ -33,5 +34,7 @@ def make_policy(name: str, env_or_config: Any, seed: int | None = None) -> Polic
         return SB3Policy(name, env_or_config)  # evaluate with the model's own env settings (see evaluate)
     if name.endswith(".pt2"):  # an RLlib export (baselines.train_rllib)
         return RLlibPolicy(name, env_or_config)
-    raise ValueError(f"unknown policy {name!r}; valid: {policy_names()}, the path of a saved SB3 model (.zip) "
-                     "or of an RLlib export (.pt2)")
+    raise ValueError(
+        f"unknown policy {name!r}; valid: {policy_names()}, the path of a saved SB3 model (.zip) "
+        "or of an RLlib export (.pt2)"
+    )

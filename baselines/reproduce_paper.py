@@ -22,7 +22,8 @@ import io
 import json
 import os
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -134,12 +135,12 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
         policy = make_policy(policy_name, cfg)
         recorder = writer = None
         if video and key == VIDEO_RUN:
-            recorder, writer, why = _video_recorder(os.path.join(out, f"{key}_{scenario}_{policy_name}.mp4"),
-                                                    VIDEO_SPEED / cfg.agent_dt, seed)
+            recorder, writer, why = _video_recorder(
+                os.path.join(out, f"{key}_{scenario}_{policy_name}.mp4"), VIDEO_SPEED / cfg.agent_dt, seed
+            )
             if recorder is None:
                 print(f"no video of {key}: {why}")
-        eps = run_episodes(policy, cfg, range(seed, seed + episodes), record=True, progress=progress,
-                           recorder=recorder)
+        eps = run_episodes(policy, cfg, range(seed, seed + episodes), record=True, progress=progress, recorder=recorder)
         stats = summarize(eps)
         destination = cfg.path.duration
         reform = [reform_error(e["trajectory"], REFORM_AFTER_S, destination) for e in eps]
@@ -157,8 +158,13 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
         }
         summary[key] = outcome
         fig_path = os.path.join(out, f"{key}_{scenario}_{policy_name}.png")
-        plot_run(eps[0], f"{title} (seed {seed})", fig_path, cfg.path.position(np.linspace(0, destination, 200)),
-                 cfg.quad_radius)
+        plot_run(
+            eps[0],
+            f"{title} (seed {seed})",
+            fig_path,
+            cfg.path.position(np.linspace(0, destination, 200)),
+            cfg.quad_radius,
+        )
         outcome["figure"] = fig_path
         if writer is not None:
             outcome["video"] = writer.path
@@ -166,10 +172,12 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
                 print(writer.fallback)
             print(f"video {writer.path} ({writer.frames} frames at {writer.fps:g} fps)")
         print(format_table(stats, f"\n{title}: {scenario} with {policy_name}, {episodes} seeds"))
-        print(f"episodes without collision: {outcome['episodes_without_collision']}/{episodes}; "
-              f"max final formation error {outcome['max_final_formation_error']:.3g} m; "
-              f"max formation error {REFORM_AFTER_S:g}-{destination:g} s {outcome['max_reform_error']:.3g} m; "
-              f"figure {fig_path}")
+        print(
+            f"episodes without collision: {outcome['episodes_without_collision']}/{episodes}; "
+            f"max final formation error {outcome['max_final_formation_error']:.3g} m; "
+            f"max formation error {REFORM_AFTER_S:g}-{destination:g} s {outcome['max_reform_error']:.3g} m; "
+            f"figure {fig_path}"
+        )
     cli.atomic_write(os.path.join(out, "summary.json"), json.dumps(json_safe(summary), indent=1))
     cli.atomic_write(os.path.join(out, "summary.md"), summary_markdown(summary))
     print(f"\nwrote {os.path.join(out, 'summary.json')} and summary.md")
@@ -177,15 +185,19 @@ def reproduce(out: str, episodes: int = 20, seed: int = 0, progress: bool = True
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
-    rows = ["| run | collided agents (mean) | episodes without collision | success | final formation error (max, m) "
-            "| formation error after obstacles (max, m) | formation RMSE (m) | min obstacle clearance (m) |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| run | collided agents (mean) | episodes without collision | success | final formation error (max, m) "
+        "| formation error after obstacles (max, m) | formation RMSE (m) | min obstacle clearance (m) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for o in summary.values():
         s = o["summary"]
         clear = s["min_obstacle_clearance"]["mean"]
-        rows.append(f"| {o['title']} | {s['agents_collided']['mean']:.2f} | {o['episodes_without_collision']}/{o['episodes']} "
-                    f"| {s['success']['mean']:.2f} | {o['max_final_formation_error']:.2g} | {o['max_reform_error']:.3g} "
-                    f"| {s['formation_rmse']['mean']:.3f} | {'-' if not np.isfinite(clear) else f'{clear:.3f}'} |")
+        rows.append(
+            f"| {o['title']} | {s['agents_collided']['mean']:.2f} | {o['episodes_without_collision']}/{o['episodes']} "
+            f"| {s['success']['mean']:.2f} | {o['max_final_formation_error']:.2g} | {o['max_reform_error']:.3g} "
+            f"| {s['formation_rmse']['mean']:.3f} | {'-' if not np.isfinite(clear) else f'{clear:.3f}'} |"
+        )
     return "\n".join(rows) + "\n"
 
 
@@ -193,10 +205,15 @@ PROG = "python -m baselines.reproduce_paper"
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    ap = cli.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
-                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="results/paper", type=cli.output_dir,
-                    help="folder for the figures and summary (default results/paper; made if missing)")
+    ap = cli.ArgumentParser(
+        prog=PROG, description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--out",
+        default="results/paper",
+        type=cli.output_dir,
+        help="folder for the figures and summary (default results/paper; made if missing)",
+    )
     ap.add_argument("--episodes", type=cli.positive_int, default=20, help="seeds per run (default 20)")
     ap.add_argument("--seed", type=cli.non_negative_int, default=0, help="first seed (default 0)")
     ap.add_argument("--no-progress", action="store_true")

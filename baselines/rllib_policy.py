@@ -28,16 +28,22 @@ class RLlibPolicy(Policy):
 
         meta = load_meta(path)
         if meta.get("library") != "rllib" or meta.get("format") != "torch.export":
-            raise ValueError(f"{path!r} is not an RLlib export (its JSON says library={meta.get('library')!r}, "
-                             f"format={meta.get('format')!r}; expected 'rllib', 'torch.export')")
+            raise ValueError(
+                f"{path!r} is not an RLlib export (its JSON says library={meta.get('library')!r}, "
+                f"format={meta.get('format')!r}; expected 'rllib', 'torch.export')"
+            )
         want = tuple(meta["observation_shape"])
         if want != (self.layout.dim,):
-            raise ValueError(f"the policy observes {want} but this config gives ({self.layout.dim},): evaluate it "
-                             f"with its own settings ({', '.join(SPACE_KEYS)})")
+            raise ValueError(
+                f"the policy observes {want} but this config gives ({self.layout.dim},): evaluate it "
+                f"with its own settings ({', '.join(SPACE_KEYS)})"
+            )
         action_dim = 4 if self.config.action_type == "thrust_torque" else 3
         if tuple(meta["action_shape"]) != (action_dim,):
-            raise ValueError(f"the policy acts in {tuple(meta['action_shape'])} but this config's action type "
-                             f"{self.config.action_type!r} takes ({action_dim},)")
+            raise ValueError(
+                f"the policy acts in {tuple(meta['action_shape'])} but this config's action type "
+                f"{self.config.action_type!r} takes ({action_dim},)"
+            )
         self.name = os.path.basename(os.path.splitext(path)[0])
         self.meta = meta
         self._torch = torch

@@ -26,8 +26,19 @@ from baselines.atomic import atomic_write, atomic_write_json
 from baselines.common import Policy
 
 # Settings that shape the observation or the action: a model must be evaluated with its own.
-SPACE_KEYS = ("action_type", "num_neighbors", "num_obstacles_observed", "sensing_radius", "position_range",
-              "residual_range", "residual_safety", "residual_base", "residual_gate", "ctrl_dt", "sim_dt")
+SPACE_KEYS = (
+    "action_type",
+    "num_neighbors",
+    "num_obstacles_observed",
+    "sensing_radius",
+    "position_range",
+    "residual_range",
+    "residual_safety",
+    "residual_base",
+    "residual_gate",
+    "ctrl_dt",
+    "sim_dt",
+)
 
 
 def meta_path(model_path: str) -> str:
@@ -60,8 +71,7 @@ def _sha256(path: str) -> dict[str, Any]:
     return {"sha256": h.hexdigest(), "bytes": os.path.getsize(path)}
 
 
-def save_model(model: Any, path: str, meta: dict[str, Any],
-               obs_norm: tuple[NDArray, NDArray] | None = None) -> None:
+def save_model(model: Any, path: str, meta: dict[str, Any], obs_norm: tuple[NDArray, NDArray] | None = None) -> None:
     """Write ``path`` (the SB3 zip), ``NAME.obs_norm.npz`` and ``NAME.json``, each atomically.
 
     ``meta`` must hold ``algo`` and ``env`` (see :func:`load_meta`) and be JSON-safe. The JSON is
@@ -69,8 +79,10 @@ def save_model(model: Any, path: str, meta: dict[str, Any],
     and a JSON from two different saves (a save interrupted between its files).
     """
     if meta.get("algo") not in ALGOS or not isinstance(meta.get("env"), dict):
-        raise ValueError(f"meta must hold 'algo' (one of {list(ALGOS)}) and 'env' (a dict), got "
-                         f"algo={meta.get('algo')!r}, env of type {type(meta.get('env')).__name__}")
+        raise ValueError(
+            f"meta must hold 'algo' (one of {list(ALGOS)}) and 'env' (a dict), got "
+            f"algo={meta.get('algo')!r}, env of type {type(meta.get('env')).__name__}"
+        )
     atomic_write(path, model.save)
     norm = norm_path(path)
     if obs_norm is not None:
@@ -140,12 +152,14 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
     except ModelFileError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
-        raise ModelFileError(f"{model_path}: not a readable zip, truncated or corrupt "
-                             f"({type(e).__name__}: {e})") from None
+        raise ModelFileError(
+            f"{model_path}: not a readable zip, truncated or corrupt ({type(e).__name__}: {e})"
+        ) from None
     held = [a for a, keys in _ALGO_MARKERS.items() if all(k in data for k in keys)]
     if held and meta["algo"] not in held:
-        raise ModelFileError(f"{meta_path(model_path)}: names algo {meta['algo']!r} but {model_path} holds a "
-                             f"{held[0].upper()} model")
+        raise ModelFileError(
+            f"{meta_path(model_path)}: names algo {meta['algo']!r} but {model_path} holds a {held[0].upper()} model"
+        )
     norm = norm_path(model_path)
     obs_norm = _check_obs_norm(norm, data.get("observation_space", {}).get("_shape")) if os.path.exists(norm) else None
     files = meta.get("files", {})
@@ -156,8 +170,10 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
             if not os.path.isfile(path):
                 raise ModelFileNotFoundError(f"{path}: missing (its JSON {meta_path(model_path)} lists it)")
             if _sha256(path) != files[part]:
-                raise ModelFileError(f"{path}: does not match the size and sha256 that {meta_path(model_path)} "
-                                     "records (files of two different saves?)")
+                raise ModelFileError(
+                    f"{path}: does not match the size and sha256 that {meta_path(model_path)} "
+                    "records (files of two different saves?)"
+                )
     return meta, obs_norm
 
 
@@ -185,8 +201,9 @@ def load_model(model_path: str) -> tuple[Any, dict[str, Any], tuple[NDArray, NDA
     try:
         model = _algo_class(meta["algo"]).load(model_path, device="cpu")
     except Exception as e:  # whatever SB3 raises on a zip that passed the checks above
-        raise ModelFileError(f"{model_path}: does not load as a {meta['algo'].upper()} model "
-                             f"({type(e).__name__}: {e})") from None
+        raise ModelFileError(
+            f"{model_path}: does not load as a {meta['algo'].upper()} model ({type(e).__name__}: {e})"
+        ) from None
     return model, meta, obs_norm
 
 
@@ -204,8 +221,13 @@ class SB3Policy(Policy):
 
     name = "sb3"
 
-    def __init__(self, model_or_path: Any, env_or_config: Any, deterministic: bool = True,
-                 obs_norm: tuple[NDArray, NDArray] | None = None):
+    def __init__(
+        self,
+        model_or_path: Any,
+        env_or_config: Any,
+        deterministic: bool = True,
+        obs_norm: tuple[NDArray, NDArray] | None = None,
+    ):
         super().__init__(env_or_config)
         if isinstance(model_or_path, str):
             self.model, _, saved_norm = load_model(model_or_path)
@@ -219,8 +241,10 @@ class SB3Policy(Policy):
         self.obs_norm = None if obs_norm is None else (np.asarray(obs_norm[0]), np.sqrt(np.asarray(obs_norm[1]) + 1e-8))
         want = self.model.observation_space.shape
         if want != (self.layout.dim,):
-            raise ValueError(f"the model observes {want} but this config gives ({self.layout.dim},): evaluate it with "
-                             f"its own settings ({', '.join(SPACE_KEYS)})")
+            raise ValueError(
+                f"the model observes {want} but this config gives ({self.layout.dim},): evaluate it with "
+                f"its own settings ({', '.join(SPACE_KEYS)})"
+            )
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:
         obs = np.asarray(obs, dtype=np.float32)

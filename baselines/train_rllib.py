@@ -28,7 +28,8 @@ import math
 import os
 import sys
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from baselines.evaluate import json_safe
 from baselines.sb3_policy import SPACE_KEYS
@@ -37,8 +38,17 @@ from formation_env.config import make_config, to_dict
 from formation_env.scenarios import scenario_names
 
 # PPO settings (RLlib names; --hyper overrides any of them). Train batch in env steps.
-DEFAULTS = dict(lr=3e-4, gamma=0.99, lambda_=0.95, clip_param=0.2, train_batch_size_per_learner=2000,
-                minibatch_size=500, num_epochs=5, entropy_coeff=0.0, vf_clip_param=100.0)
+DEFAULTS = dict(
+    lr=3e-4,
+    gamma=0.99,
+    lambda_=0.95,
+    clip_param=0.2,
+    train_batch_size_per_learner=2000,
+    minibatch_size=500,
+    num_epochs=5,
+    entropy_coeff=0.0,
+    vf_clip_param=100.0,
+)
 MODEL = dict(fcnet_hiddens=[128, 128], fcnet_activation="tanh")
 EXPORT_NAME = "policy.pt2"
 
@@ -65,8 +75,15 @@ def env_settings(overrides: dict | None = None) -> dict[str, Any]:
     return {**ENV_DEFAULTS, **(overrides or {})}
 
 
-def build_config(scenario: str, env_overrides: dict | None = None, num_env_runners: int = 1,
-                 envs_per_runner: int = 1, seed: int = 0, hyper: dict | None = None, num_learners: int = 0):
+def build_config(
+    scenario: str,
+    env_overrides: dict | None = None,
+    num_env_runners: int = 1,
+    envs_per_runner: int = 1,
+    seed: int = 0,
+    hyper: dict | None = None,
+    num_learners: int = 0,
+):
     """The ``PPOConfig`` of a run (not built): one shared policy, the env's metrics logged."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -77,15 +94,17 @@ def build_config(scenario: str, env_overrides: dict | None = None, num_env_runne
     make_config(scenario, **settings)  # validate here, not in every env runner
     params = {**DEFAULTS, **(hyper or {})}
     model = {**MODEL, **params.pop("model", {})}
-    return (PPOConfig()
-            .environment(FormationMultiAgentEnv, env_config={"scenario": scenario, **settings})
-            .multi_agent(**shared_policy())
-            .rl_module(rl_module_spec=_multi_spec(RLModuleSpec(model_config=model)))
-            .callbacks(FormationMetricsCallback)
-            .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=envs_per_runner)
-            .learners(num_learners=num_learners)
-            .training(**params)
-            .debugging(seed=seed))
+    return (
+        PPOConfig()
+        .environment(FormationMultiAgentEnv, env_config={"scenario": scenario, **settings})
+        .multi_agent(**shared_policy())
+        .rl_module(rl_module_spec=_multi_spec(RLModuleSpec(model_config=model)))
+        .callbacks(FormationMetricsCallback)
+        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=envs_per_runner)
+        .learners(num_learners=num_learners)
+        .training(**params)
+        .debugging(seed=seed)
+    )
 
 
 def _multi_spec(spec):
@@ -104,7 +123,12 @@ def _scalars(tree: Any, prefix: str = "") -> dict[str, float]:
             if k in ("config",):
                 continue
             out.update(_scalars(v, f"{prefix}{k}/"))
-    elif isinstance(tree, (int, float)) and not isinstance(tree, bool) or hasattr(tree, "dtype") and getattr(tree, "ndim", 1) == 0:
+    elif (
+        isinstance(tree, (int, float))
+        and not isinstance(tree, bool)
+        or hasattr(tree, "dtype")
+        and getattr(tree, "ndim", 1) == 0
+    ):
         try:
             v = float(tree)
         except (TypeError, ValueError):
@@ -152,10 +176,12 @@ def _fmt(v: Any, spec: str) -> str:
 
 
 def progress_line(row: dict[str, Any]) -> str:
-    return (f"iter {row['iteration']:4d}  agent steps {row['agent_steps']:>10,}  episodes {row['episodes']:6d}  "
-            f"return {_fmt(row['episode_return_mean'], '8.2f')}  success {_fmt(row['success'], '5.2f')}  "
-            f"collided {_fmt(row['agents_collided'], '5.2f')}  loss {_fmt(row['total_loss'], '8.4f')}  "
-            f"{row['seconds']:7.1f} s")
+    return (
+        f"iter {row['iteration']:4d}  agent steps {row['agent_steps']:>10,}  episodes {row['episodes']:6d}  "
+        f"return {_fmt(row['episode_return_mean'], '8.2f')}  success {_fmt(row['success'], '5.2f')}  "
+        f"collided {_fmt(row['agents_collided'], '5.2f')}  loss {_fmt(row['total_loss'], '8.4f')}  "
+        f"{row['seconds']:7.1f} s"
+    )
 
 
 def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
@@ -185,17 +211,36 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
     with torch.no_grad():
         program = torch.export.export(wrapper, (torch.zeros(4, dim),), dynamic_shapes=({0: batch},))
     torch.export.save(program, path)
-    full = {**meta, "format": "torch.export", "observation_shape": [dim], "action_shape": [action_dim],
-            "action_low": -1.0, "action_high": 1.0}
+    full = {
+        **meta,
+        "format": "torch.export",
+        "observation_shape": [dim],
+        "action_shape": [action_dim],
+        "action_low": -1.0,
+        "action_high": 1.0,
+    }
     with open(meta_path(path), "w") as f:
         json.dump(json_safe(full), f, indent=1)
     return path
 
 
-def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, envs_per_runner: int = 1,
-          seed: int = 0, max_minutes: float = 0.0, address: str | None = None, env_overrides: dict | None = None,
-          hyper: dict | None = None, checkpoint_every: int = 10, max_iterations: int = 0, command: str = "",
-          num_learners: int = 0, log=print) -> dict[str, Any]:
+def train(
+    scenario: str,
+    timesteps: int,
+    out: str,
+    num_env_runners: int = 1,
+    envs_per_runner: int = 1,
+    seed: int = 0,
+    max_minutes: float = 0.0,
+    address: str | None = None,
+    env_overrides: dict | None = None,
+    hyper: dict | None = None,
+    checkpoint_every: int = 10,
+    max_iterations: int = 0,
+    command: str = "",
+    num_learners: int = 0,
+    log=print,
+) -> dict[str, Any]:
     """Train, checkpoint, export; returns the export's metadata (see the module docstring)."""
     import ray
 
@@ -210,21 +255,30 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
         raise ValueError(f"num_learners must not be negative, got {num_learners}")
     if address is None and not 0 <= num_env_runners <= cores - num_learners:
         # More runners (and learners, a CPU each) than the CPUs Ray was given wait for a CPU forever, silently.
-        raise ValueError(f"num_env_runners must be within 0..{cores - num_learners} (the {cores} cores here, less "
-                         f"{num_learners} learner(s)), got {num_env_runners}")
+        raise ValueError(
+            f"num_env_runners must be within 0..{cores - num_learners} (the {cores} cores here, less "
+            f"{num_learners} learner(s)), got {num_env_runners}"
+        )
     settings = env_settings(env_overrides)
     cfg = make_config(scenario, **settings)
     os.makedirs(os.path.join(out, "checkpoints"), exist_ok=True)
     if address is None:
-        ray.init(num_cpus=cores, include_dashboard=False, object_store_memory=200 * 1024**2,
-                 _temp_dir=os.environ.get("RAY_TMPDIR"), log_to_driver=False)
+        ray.init(
+            num_cpus=cores,
+            include_dashboard=False,
+            object_store_memory=200 * 1024**2,
+            _temp_dir=os.environ.get("RAY_TMPDIR"),
+            log_to_driver=False,
+        )
     else:
         ray.init(address=address, log_to_driver=False)
         cluster = int(ray.cluster_resources().get("CPU", 0))
         if not 0 <= num_env_runners <= cluster - num_learners:
             ray.shutdown()
-            raise ValueError(f"num_env_runners must be within 0..{cluster - num_learners} (the cluster's {cluster} CPUs, "
-                             f"less {num_learners} learner(s)), got {num_env_runners}")
+            raise ValueError(
+                f"num_env_runners must be within 0..{cluster - num_learners} (the cluster's {cluster} CPUs, "
+                f"less {num_learners} learner(s)), got {num_env_runners}"
+            )
     from tensorboardX import SummaryWriter
 
     algo = None
@@ -261,18 +315,33 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
         writer.close()
         wall = time.perf_counter() - t0
         meta = {
-            "algo": "ppo", "library": "rllib", "ray": ray.__version__, "scenario": scenario, "seed": seed,
-            "timesteps": row["agent_steps"], "env_steps": row["env_steps"], "iterations": row["iteration"],
-            "stopped_by": stop, "num_env_runners": num_env_runners, "envs_per_runner": envs_per_runner,
+            "algo": "ppo",
+            "library": "rllib",
+            "ray": ray.__version__,
+            "scenario": scenario,
+            "seed": seed,
+            "timesteps": row["agent_steps"],
+            "env_steps": row["env_steps"],
+            "iterations": row["iteration"],
+            "stopped_by": stop,
+            "num_env_runners": num_env_runners,
+            "envs_per_runner": envs_per_runner,
             "num_learners": num_learners,
-            "training_seconds": wall, "max_minutes": max_minutes, "address": address,
+            "training_seconds": wall,
+            "max_minutes": max_minutes,
+            "address": address,
             "env": {k: v for k, v in to_dict(cfg).items() if k in settings or k in SPACE_KEYS},
-            "hyperparameters": {**DEFAULTS, **(hyper or {})}, "config": to_dict(cfg),
-            "command": command, "commit": commit, "last_iteration": row,
+            "hyperparameters": {**DEFAULTS, **(hyper or {})},
+            "config": to_dict(cfg),
+            "command": command,
+            "commit": commit,
+            "last_iteration": row,
         }
         path = export_policy(algo, cfg, os.path.join(out, EXPORT_NAME), meta)
-        log(f"saved {path} and {os.path.splitext(os.path.basename(path))[0]}.json after {row['agent_steps']:,} agent steps "
-            f"({row['iteration']} iterations, stopped by {stop}) in {wall / 60:.1f} min")
+        log(
+            f"saved {path} and {os.path.splitext(os.path.basename(path))[0]}.json after {row['agent_steps']:,} agent steps "
+            f"({row['iteration']} iterations, stopped by {stop}) in {wall / 60:.1f} min"
+        )
         return meta
     finally:
         if algo is not None:
@@ -281,35 +350,62 @@ def train(scenario: str, timesteps: int, out: str, num_env_runners: int = 1, env
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.train_rllib", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m baselines.train_rllib",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     cores = available_cores()
     ap.add_argument("--scenario", default="train_traps", help="scenario to train on (default train_traps)")
     ap.add_argument("--timesteps", type=int, default=3_000_000, help="agent transitions in all")
-    ap.add_argument("--num-env-runners", type=int, default=min(2, cores),
-                    help=f"sampling actors, 0 (sample in the driver) .. the cores ({cores} here) or the cluster's CPUs")
-    ap.add_argument("--num-learners", type=int, default=0,
-                    help="learner actors, a CPU each, data-parallel (0: one learner in the driver)")
+    ap.add_argument(
+        "--num-env-runners",
+        type=int,
+        default=min(2, cores),
+        help=f"sampling actors, 0 (sample in the driver) .. the cores ({cores} here) or the cluster's CPUs",
+    )
+    ap.add_argument(
+        "--num-learners",
+        type=int,
+        default=0,
+        help="learner actors, a CPU each, data-parallel (0: one learner in the driver)",
+    )
     ap.add_argument("--envs-per-runner", type=int, default=1, help="formations each env runner steps in turn")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/rllib", help="output folder")
-    ap.add_argument("--max-minutes", type=float, default=0.0,
-                    help="stop (and export) after the iteration that passes this much wall time (0: no limit)")
+    ap.add_argument(
+        "--max-minutes",
+        type=float,
+        default=0.0,
+        help="stop (and export) after the iteration that passes this much wall time (0: no limit)",
+    )
     ap.add_argument("--max-iterations", type=int, default=0, help="stop after this many iterations (0: no limit)")
-    ap.add_argument("--checkpoint-every", type=int, default=10, help="iterations between checkpoints (0: only the last)")
+    ap.add_argument(
+        "--checkpoint-every", type=int, default=10, help="iterations between checkpoints (0: only the last)"
+    )
     ap.add_argument("--address", default=None, help="a running Ray cluster to join (HEAD_IP:6379, or 'auto')")
-    ap.add_argument("--env", default="", metavar="JSON",
-                    help='env settings over the training defaults, e.g. \'{"episode_seconds": 10}\'')
-    ap.add_argument("--hyper", default="", metavar="JSON",
-                    help='PPO settings over the defaults (RLlib names), e.g. \'{"lr": 1e-4, "train_batch_size_per_learner": 4000}\'')
+    ap.add_argument(
+        "--env",
+        default="",
+        metavar="JSON",
+        help="env settings over the training defaults, e.g. '{\"episode_seconds\": 10}'",
+    )
+    ap.add_argument(
+        "--hyper",
+        default="",
+        metavar="JSON",
+        help='PPO settings over the defaults (RLlib names), e.g. \'{"lr": 1e-4, "train_batch_size_per_learner": 4000}\'',
+    )
     args = ap.parse_args(argv)
     if args.scenario not in scenario_names():
         ap.error(f"unknown scenario {args.scenario!r}; valid: {scenario_names()}")
     if args.num_learners < 0:
         ap.error(f"--num-learners must not be negative, got {args.num_learners}")
     if args.address is None and not 0 <= args.num_env_runners <= cores - args.num_learners:
-        ap.error(f"--num-env-runners must be within 0..{cores - args.num_learners} (the {cores} cores here, less "
-                 f"--num-learners {args.num_learners}), got {args.num_env_runners}")
+        ap.error(
+            f"--num-env-runners must be within 0..{cores - args.num_learners} (the {cores} cores here, less "
+            f"--num-learners {args.num_learners}), got {args.num_env_runners}"
+        )
     for flag, v in (("--timesteps", args.timesteps), ("--envs-per-runner", args.envs_per_runner)):
         if v < 1:
             ap.error(f"{flag} must be at least 1, got {v}")
@@ -330,9 +426,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (TypeError, ValueError) as e:
         ap.error(f"--env: {e}")
     try:
-        train(args.scenario, args.timesteps, args.out, args.num_env_runners, args.envs_per_runner, args.seed,
-              args.max_minutes, args.address, env, hyper, args.checkpoint_every, args.max_iterations, command,
-              args.num_learners)
+        train(
+            args.scenario,
+            args.timesteps,
+            args.out,
+            args.num_env_runners,
+            args.envs_per_runner,
+            args.seed,
+            args.max_minutes,
+            args.address,
+            env,
+            hyper,
+            args.checkpoint_every,
+            args.max_iterations,
+            command,
+            args.num_learners,
+        )
     except ValueError as e:  # the cluster's CPU count, checked once joined
         ap.error(str(e))
     return 0

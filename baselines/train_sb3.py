@@ -39,7 +39,8 @@ import sys
 import time
 import zipfile
 import zlib
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -47,15 +48,31 @@ from baselines.atomic import atomic_write
 from baselines.evaluate import json_safe, run_episodes, summarize
 from baselines.sb3_policy import SB3Policy, save_model, write_meta
 from formation_env.config import to_dict
-from formation_env.scenarios import make_config
-from formation_env.scenarios import VALIDATION_SEED_BASE, scenario_names
+from formation_env.scenarios import VALIDATION_SEED_BASE, make_config, scenario_names
 
 # Hyperparameters per algorithm (CLI flags override the common ones).
 DEFAULTS = {
-    "ppo": dict(n_steps=64, batch_size=1024, n_epochs=5, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95,
-                clip_range=0.2, ent_coef=0.0, policy_kwargs=dict(net_arch=[128, 128], log_std_init=-1.5)),
-    "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, gamma=0.99, train_freq=1,
-                gradient_steps=1, learning_starts=5000, policy_kwargs=dict(net_arch=[128, 128])),
+    "ppo": dict(
+        n_steps=64,
+        batch_size=1024,
+        n_epochs=5,
+        learning_rate=3e-4,
+        gamma=0.99,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        policy_kwargs=dict(net_arch=[128, 128], log_std_init=-1.5),
+    ),
+    "sac": dict(
+        learning_rate=3e-4,
+        buffer_size=300_000,
+        batch_size=256,
+        gamma=0.99,
+        train_freq=1,
+        gradient_steps=1,
+        learning_starts=5000,
+        policy_kwargs=dict(net_arch=[128, 128]),
+    ),
 }
 # Settings every trained policy is flown with, whatever the scenario, so that one model runs on
 # all of them (two neighbour slots: the 3-agent layout; the larger formations see their nearest two).
@@ -81,8 +98,9 @@ def _int_rule(lo: int, also: tuple = ()) -> tuple[Callable[[Any], bool], str]:
     return (lambda v: _is_int(v) and (v >= lo or v in also)), f"an integer >= {lo}{extra}"
 
 
-def _num_rule(lo: float | None = None, hi: float | None = None, lo_open: bool = False,
-              none: bool = False) -> tuple[Callable[[Any], bool], str]:
+def _num_rule(
+    lo: float | None = None, hi: float | None = None, lo_open: bool = False, none: bool = False
+) -> tuple[Callable[[Any], bool], str]:
     def ok(v: Any) -> bool:
         if v is None:
             return none
@@ -133,27 +151,61 @@ _COMMON_HYPER = {
     "policy_kwargs": _DICT,
 }
 HYPER_RULES = {
-    "ppo": {**_COMMON_HYPER, "n_steps": _int_rule(1), "batch_size": _int_rule(2), "n_epochs": _int_rule(1),
-            "gae_lambda": _num_rule(0, 1), "clip_range": _num_rule(0, lo_open=True),
-            "clip_range_vf": _num_rule(0, lo_open=True, none=True), "normalize_advantage": _BOOL,
-            "ent_coef": _num_rule(0), "vf_coef": _num_rule(0), "max_grad_norm": _num_rule(0, lo_open=True),
-            "target_kl": _num_rule(0, lo_open=True, none=True)},
-    "sac": {**_COMMON_HYPER, "buffer_size": _int_rule(1), "learning_starts": _int_rule(0), "batch_size": _int_rule(1),
-            "tau": _num_rule(0, 1, lo_open=True), "train_freq": _int_rule(1), "gradient_steps": _int_rule(1, (-1,)),
-            "ent_coef": (_ent_coef_ok, "a number > 0, 'auto' or 'auto_X' with X > 0"),
-            "target_update_interval": _int_rule(1),
-            "target_entropy": ((lambda v: v == "auto" or _is_num(v)), "'auto' or a finite number"),
-            "use_sde_at_warmup": _BOOL},
+    "ppo": {
+        **_COMMON_HYPER,
+        "n_steps": _int_rule(1),
+        "batch_size": _int_rule(2),
+        "n_epochs": _int_rule(1),
+        "gae_lambda": _num_rule(0, 1),
+        "clip_range": _num_rule(0, lo_open=True),
+        "clip_range_vf": _num_rule(0, lo_open=True, none=True),
+        "normalize_advantage": _BOOL,
+        "ent_coef": _num_rule(0),
+        "vf_coef": _num_rule(0),
+        "max_grad_norm": _num_rule(0, lo_open=True),
+        "target_kl": _num_rule(0, lo_open=True, none=True),
+    },
+    "sac": {
+        **_COMMON_HYPER,
+        "buffer_size": _int_rule(1),
+        "learning_starts": _int_rule(0),
+        "batch_size": _int_rule(1),
+        "tau": _num_rule(0, 1, lo_open=True),
+        "train_freq": _int_rule(1),
+        "gradient_steps": _int_rule(1, (-1,)),
+        "ent_coef": (_ent_coef_ok, "a number > 0, 'auto' or 'auto_X' with X > 0"),
+        "target_update_interval": _int_rule(1),
+        "target_entropy": ((lambda v: v == "auto" or _is_num(v)), "'auto' or a finite number"),
+        "use_sde_at_warmup": _BOOL,
+    },
 }
-_COMMON_POLICY = {"log_std_init": _num_rule(), "use_expln": _BOOL, "share_features_extractor": _BOOL,
-                  "optimizer_kwargs": _DICT, "normalize_images": _BOOL}
+_COMMON_POLICY = {
+    "log_std_init": _num_rule(),
+    "use_expln": _BOOL,
+    "share_features_extractor": _BOOL,
+    "optimizer_kwargs": _DICT,
+    "normalize_images": _BOOL,
+}
 POLICY_RULES = {
-    "ppo": {**_COMMON_POLICY, "ortho_init": _BOOL, "full_std": _BOOL, "squash_output": _BOOL,
-            "net_arch": ((lambda v: _net_arch_ok(v, ("pi", "vf"))),
-                         "a list of layer sizes (integers >= 1) or {\"pi\": [...], \"vf\": [...]}")},
-    "sac": {**_COMMON_POLICY, "clip_mean": _num_rule(0, lo_open=True), "n_critics": _int_rule(1),
-            "net_arch": ((lambda v: _net_arch_ok(v, ("pi", "qf"))),
-                         "a list of layer sizes (integers >= 1) or {\"pi\": [...], \"qf\": [...]}")},
+    "ppo": {
+        **_COMMON_POLICY,
+        "ortho_init": _BOOL,
+        "full_std": _BOOL,
+        "squash_output": _BOOL,
+        "net_arch": (
+            (lambda v: _net_arch_ok(v, ("pi", "vf"))),
+            'a list of layer sizes (integers >= 1) or {"pi": [...], "vf": [...]}',
+        ),
+    },
+    "sac": {
+        **_COMMON_POLICY,
+        "clip_mean": _num_rule(0, lo_open=True),
+        "n_critics": _int_rule(1),
+        "net_arch": (
+            (lambda v: _net_arch_ok(v, ("pi", "qf"))),
+            'a list of layer sizes (integers >= 1) or {"pi": [...], "qf": [...]}',
+        ),
+    },
 }
 
 
@@ -169,8 +221,10 @@ def check_hyper(algo: str, hyper: dict[str, Any]) -> None:
     for key, value in hyper.get("policy_kwargs", {}).items():
         prules = POLICY_RULES[algo]
         if key not in prules:
-            raise ValueError(f"--hyper policy_kwargs: unknown key {key!r} for {algo} (or not settable from JSON); "
-                             f"valid: {sorted(prules)}")
+            raise ValueError(
+                f"--hyper policy_kwargs: unknown key {key!r} for {algo} (or not settable from JSON); "
+                f"valid: {sorted(prules)}"
+            )
         ok, text = prules[key]
         if not ok(value):
             raise ValueError(f"--hyper policy_kwargs.{key}={json.dumps(value)}: must be {text}")
@@ -191,16 +245,41 @@ def check_out(out: str) -> None:
         raise ValueError(f"--out {out!r}: {probe!r} is not writable")
 
 
-def make_settings(algo: str, scenario: str, timesteps: int, num_envs: int = 32, seed: int = 0, eval_every: int = 0,
-                  eval_episodes: int = 20, eval_scenarios: Sequence[str] = (), checkpoint_every: int = 0,
-                  threads: int = 1, env_overrides: dict | None = None, hyper: dict | None = None,
-                  command: str = "", reward: dict | None = None, max_minutes: float = 0.0) -> dict[str, Any]:
+def make_settings(
+    algo: str,
+    scenario: str,
+    timesteps: int,
+    num_envs: int = 32,
+    seed: int = 0,
+    eval_every: int = 0,
+    eval_episodes: int = 20,
+    eval_scenarios: Sequence[str] = (),
+    checkpoint_every: int = 0,
+    threads: int = 1,
+    env_overrides: dict | None = None,
+    hyper: dict | None = None,
+    command: str = "",
+    reward: dict | None = None,
+    max_minutes: float = 0.0,
+) -> dict[str, Any]:
     """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked."""
-    settings = dict(algo=algo, scenario=scenario, timesteps=timesteps, num_envs=num_envs, seed=seed,
-                    eval_every=eval_every, eval_episodes=eval_episodes, eval_scenarios=list(eval_scenarios),
-                    checkpoint_every=checkpoint_every, threads=threads, max_minutes=max_minutes,
-                    env_overrides=dict(env_overrides or {}), hyper=dict(hyper or {}), reward=dict(reward or {}),
-                    command=command)
+    settings = dict(
+        algo=algo,
+        scenario=scenario,
+        timesteps=timesteps,
+        num_envs=num_envs,
+        seed=seed,
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        eval_scenarios=list(eval_scenarios),
+        checkpoint_every=checkpoint_every,
+        threads=threads,
+        max_minutes=max_minutes,
+        env_overrides=dict(env_overrides or {}),
+        hyper=dict(hyper or {}),
+        reward=dict(reward or {}),
+        command=command,
+    )
     check_settings(settings)
     return json.loads(json.dumps(settings))  # as a checkpoint gives them back: lists, plain numbers
 
@@ -213,13 +292,22 @@ def check_settings(s: dict[str, Any]) -> None:
         if name not in scenario_names():
             flag = "--scenario" if name == s["scenario"] else "--eval-scenarios"
             raise ValueError(f"{flag} {name!r}: unknown scenario; valid: {scenario_names()}")
-    for key, lo in (("timesteps", 1), ("num_envs", 1), ("eval_every", 0), ("eval_episodes", 1),
-                    ("checkpoint_every", 0), ("threads", 1), ("seed", 0)):
+    for key, lo in (
+        ("timesteps", 1),
+        ("num_envs", 1),
+        ("eval_every", 0),
+        ("eval_episodes", 1),
+        ("checkpoint_every", 0),
+        ("threads", 1),
+        ("seed", 0),
+    ):
         v = s[key]
         if not _is_int(v) or v < lo or (key == "seed" and v >= 2**31):
             rng = "an integer in [0, 2**31)" if key == "seed" else f"an integer >= {lo}"
-            zero = {"eval_every": " (0: no evaluation during training)",
-                    "checkpoint_every": " (0: no checkpoints)"}.get(key, "")
+            zero = {
+                "eval_every": " (0: no evaluation during training)",
+                "checkpoint_every": " (0: no checkpoints)",
+            }.get(key, "")
             raise ValueError(f"--{key.replace('_', '-')} {v!r}: must be {rng}{zero}")
     if not _is_num(s["max_minutes"]) or s["max_minutes"] < 0:
         raise ValueError(f"--max-minutes {s['max_minutes']!r}: must be a number >= 0 (0: no limit)")
@@ -247,8 +335,13 @@ def check_settings(s: dict[str, Any]) -> None:
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=os.path.dirname(os.path.abspath(__file__)),
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -283,11 +376,14 @@ def read_checkpoint(path: str) -> dict[str, Any]:
     except CheckpointError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
-        raise CheckpointError(f"{path}: not a readable checkpoint, truncated or corrupt ({type(e).__name__}: {e})") \
-            from None
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint, truncated or corrupt ({type(e).__name__}: {e})"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: checkpoint format {state.get('format') if isinstance(state, dict) else None!r};"
-                              f" this version reads format {CHECKPOINT_FORMAT}")
+        raise CheckpointError(
+            f"{path}: checkpoint format {state.get('format') if isinstance(state, dict) else None!r};"
+            f" this version reads format {CHECKPOINT_FORMAT}"
+        )
     return state
 
 
@@ -298,8 +394,10 @@ def latest_checkpoint(out: str) -> tuple[str, dict[str, Any]]:
             return path, read_checkpoint(path)
         except CheckpointError as e:
             print(f"skipping {e}", file=sys.stderr, flush=True)
-    raise ValueError(f"--resume {out!r}: no checkpoint that loads in {os.path.join(out, CHECKPOINT_DIR)!r} "
-                     "(checkpoints are written every --checkpoint-every steps; 0 writes none)")
+    raise ValueError(
+        f"--resume {out!r}: no checkpoint that loads in {os.path.join(out, CHECKPOINT_DIR)!r} "
+        "(checkpoints are written every --checkpoint-every steps; 0 writes none)"
+    )
 
 
 class _Run:
@@ -327,14 +425,27 @@ class _Run:
 
     def meta(self, model, venv) -> dict[str, Any]:
         s = self.settings
-        return json_safe({
-            "algo": s["algo"], "scenario": s["scenario"], "timesteps": int(model.num_timesteps), "seed": s["seed"],
-            "num_envs": s["num_envs"], "slots": venv.num_envs, "threads": s["threads"],
-            "training_seconds": self.seconds(), "max_minutes": s["max_minutes"], "env": self.env(),
-            "hyperparameters": hyperparameters(s["algo"], s["hyper"]), "training_reward": s["reward"],
-            "config": to_dict(self.cfg), "command": s["command"], "commit": self.sessions[0]["commit"],
-            "sessions": self.sessions, "eval_history": self.history,
-        })
+        return json_safe(
+            {
+                "algo": s["algo"],
+                "scenario": s["scenario"],
+                "timesteps": int(model.num_timesteps),
+                "seed": s["seed"],
+                "num_envs": s["num_envs"],
+                "slots": venv.num_envs,
+                "threads": s["threads"],
+                "training_seconds": self.seconds(),
+                "max_minutes": s["max_minutes"],
+                "env": self.env(),
+                "hyperparameters": hyperparameters(s["algo"], s["hyper"]),
+                "training_reward": s["reward"],
+                "config": to_dict(self.cfg),
+                "command": s["command"],
+                "commit": self.sessions[0]["commit"],
+                "sessions": self.sessions,
+                "eval_history": self.history,
+            }
+        )
 
     def partial_meta(self) -> dict[str, Any]:
         """The JSON of ``best_model.zip`` while the run goes on (the full one is written at its end)."""
@@ -346,17 +457,36 @@ def write_checkpoint(run: _Run, model, venv, complete: bool = False) -> str:
     import torch
 
     steps = int(model.num_timesteps)
-    state = {"format": CHECKPOINT_FORMAT, "num_timesteps": steps, "complete": complete, "settings": run.settings,
-             "history": run.history, "best_score": run.best if np.isfinite(run.best) else None,
-             "next_eval": run.next_eval, "training_seconds": run.seconds(), "sessions": run.sessions}
+    state = {
+        "format": CHECKPOINT_FORMAT,
+        "num_timesteps": steps,
+        "complete": complete,
+        "settings": run.settings,
+        "history": run.history,
+        "best_score": run.best if np.isfinite(run.best) else None,
+        "next_eval": run.next_eval,
+        "training_seconds": run.seconds(),
+        "sessions": run.sessions,
+    }
     buf = io.BytesIO()
     model.save(buf)
     monitor = venv.venv
-    envs = {"normalize": venv, "returns": venv.returns, "env": monitor.venv,
-            "monitor": {"episode_returns": monitor.episode_returns, "episode_lengths": monitor.episode_lengths,
-                        "episode_count": monitor.episode_count}}
-    rng = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate(),
-           "action_space": model.action_space.np_random.bit_generator.state}
+    envs = {
+        "normalize": venv,
+        "returns": venv.returns,
+        "env": monitor.venv,
+        "monitor": {
+            "episode_returns": monitor.episode_returns,
+            "episode_lengths": monitor.episode_lengths,
+            "episode_count": monitor.episode_count,
+        },
+    }
+    rng = {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),  # noqa: NPY002 - SB3 and torch draw from the legacy global state
+        "python": random.getstate(),
+        "action_space": model.action_space.np_random.bit_generator.state,
+    }
 
     def write(f) -> None:
         with zipfile.ZipFile(f, "w", zipfile.ZIP_STORED) as z:
@@ -433,13 +563,15 @@ def _restore(path: str, run: _Run, cls, out: str):
         rng = pickle.loads(z.read("rng.pkl"))
     # After the load, which reseeds torch, numpy, random and the action space with the run's seed.
     torch.set_rng_state(rng["torch"])
-    np.random.set_state(rng["numpy"])
+    np.random.set_state(rng["numpy"])  # noqa: NPY002 - restores the legacy global state SB3 draws from
     random.setstate(rng["python"])
     model.action_space.np_random.bit_generator.state = rng["action_space"]
     if run.history:
         best = max(run.history, key=lambda r: r["score"])
-        write_meta(os.path.join(out, "best_model.zip"), {**run.partial_meta(), "selected_at": best["timesteps"],
-                                                         "selected_score": best["score"]})
+        write_meta(
+            os.path.join(out, "best_model.zip"),
+            {**run.partial_meta(), "selected_at": best["timesteps"], "selected_score": best["score"]},
+        )
     return model, venv
 
 
@@ -475,8 +607,10 @@ def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: flo
                 policy = SB3Policy(self.model, cfg, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
                 eps = run_episodes(policy, cfg, range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + eval_episodes))
                 summ = summarize(eps)
-                row[scen] = {k: summ[k]["mean"] for k in ("success", "agents_collided", "formation_rmse",
-                                                         "final_formation_error", "return")}
+                row[scen] = {
+                    k: summ[k]["mean"]
+                    for k in ("success", "agents_collided", "formation_rmse", "final_formation_error", "return")
+                }
                 for k, v in row[scen].items():
                     if np.isfinite(v):
                         self.logger.record(f"eval_{scen}/{k}", v)
@@ -484,13 +618,21 @@ def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: flo
             run.history.append(json_safe(row))
             if row["score"] > run.best:
                 run.best = row["score"]
-                save_model(self.model, os.path.join(run.out, "best_model.zip"),
-                           {**run.partial_meta(), "selected_at": row["timesteps"], "selected_score": row["score"]},
-                           obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
-            print("eval @ {:,}: ".format(row["timesteps"]) + "; ".join(
-                f"{c} success {row[c]['success']:.2f} collided {row[c]['agents_collided']:.2f}"
-                for c in eval_scenarios),
-                file=sys.stderr, flush=True)
+                save_model(
+                    self.model,
+                    os.path.join(run.out, "best_model.zip"),
+                    {**run.partial_meta(), "selected_at": row["timesteps"], "selected_score": row["score"]},
+                    obs_norm=(venv.obs_rms.mean, venv.obs_rms.var),
+                )
+            print(
+                "eval @ {:,}: ".format(row["timesteps"])
+                + "; ".join(
+                    f"{c} success {row[c]['success']:.2f} collided {row[c]['agents_collided']:.2f}"
+                    for c in eval_scenarios
+                ),
+                file=sys.stderr,
+                flush=True,
+            )
 
     class Checkpoints(BaseCallback):
         """A checkpoint at the start of the first rollout past each multiple of ``checkpoint_every``.
@@ -522,18 +664,49 @@ def make_callbacks(run: _Run, model_cfgs: dict[str, Any], venv, max_seconds: flo
     return cbs
 
 
-def train(algo: str, scenario: str, timesteps: int, out: str, num_envs: int = 32, seed: int = 0,
-          eval_every: int = 0, eval_episodes: int = 20, eval_scenarios: Sequence[str] = (),
-          checkpoint_every: int = 0, threads: int = 1, progress: bool = True, env_overrides: dict | None = None,
-          hyper: dict | None = None, command: str = "", reward: dict | None = None,
-          max_minutes: float = 0.0) -> dict[str, Any]:
+def train(
+    algo: str,
+    scenario: str,
+    timesteps: int,
+    out: str,
+    num_envs: int = 32,
+    seed: int = 0,
+    eval_every: int = 0,
+    eval_episodes: int = 20,
+    eval_scenarios: Sequence[str] = (),
+    checkpoint_every: int = 0,
+    threads: int = 1,
+    progress: bool = True,
+    env_overrides: dict | None = None,
+    hyper: dict | None = None,
+    command: str = "",
+    reward: dict | None = None,
+    max_minutes: float = 0.0,
+) -> dict[str, Any]:
     """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values only."""
-    settings = make_settings(algo, scenario, timesteps, num_envs, seed, eval_every, eval_episodes, eval_scenarios,
-                             checkpoint_every, threads, env_overrides, hyper, command, reward, max_minutes)
+    settings = make_settings(
+        algo,
+        scenario,
+        timesteps,
+        num_envs,
+        seed,
+        eval_every,
+        eval_episodes,
+        eval_scenarios,
+        checkpoint_every,
+        threads,
+        env_overrides,
+        hyper,
+        command,
+        reward,
+        max_minutes,
+    )
     check_out(out)
     if list_checkpoints(out):
-        raise ValueError(f"--out {out!r}: holds the checkpoints of an earlier run; continue it with --resume "
-                         f"{out}, or choose another --out")
+        raise ValueError(
+            f"--out {out!r}: holds the checkpoints of an earlier run; continue it with --resume "
+            f"{out}, or choose another --out"
+        )
     return _train(settings, out, progress, None)
 
 
@@ -555,8 +728,9 @@ def resume(out: str, progress: bool = True, checkpoint: tuple[str, dict[str, Any
     return _train(state["settings"], out, progress, (path, state))
 
 
-def _train(settings: dict[str, Any], out: str, progress: bool,
-           checkpoint: tuple[str, dict[str, Any]] | None) -> dict[str, Any]:
+def _train(
+    settings: dict[str, Any], out: str, progress: bool, checkpoint: tuple[str, dict[str, Any]] | None
+) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -573,14 +747,23 @@ def _train(settings: dict[str, Any], out: str, progress: bool,
     params = hyperparameters(s["algo"], s["hyper"])
     cls = {"ppo": PPO, "sac": SAC}[s["algo"]]
     run = _Run(s, out, checkpoint[1] if checkpoint else None)
-    run.sessions.append({"from_timesteps": checkpoint[1]["num_timesteps"] if checkpoint else 0,
-                         "commit": git_commit()})  # the code this session runs
+    run.sessions.append(
+        {"from_timesteps": checkpoint[1]["num_timesteps"] if checkpoint else 0, "commit": git_commit()}
+    )  # the code this session runs
     if checkpoint is None:
-        venv = VecNormalize(VecMonitor(make_vec_env(s["num_envs"], s["scenario"], **train_settings)),
-                            gamma=params["gamma"])
+        venv = VecNormalize(
+            VecMonitor(make_vec_env(s["num_envs"], s["scenario"], **train_settings)), gamma=params["gamma"]
+        )
         venv.seed(s["seed"])
-        model = cls("MlpPolicy", venv, seed=s["seed"], device="cpu", verbose=0,
-                    tensorboard_log=os.path.join(out, "tb"), **params)
+        model = cls(
+            "MlpPolicy",
+            venv,
+            seed=s["seed"],
+            device="cpu",
+            verbose=0,
+            tensorboard_log=os.path.join(out, "tb"),
+            **params,
+        )
     else:
         try:
             model, venv = _restore(checkpoint[0], run, cls, out)
@@ -590,8 +773,13 @@ def _train(settings: dict[str, Any], out: str, progress: bool,
     cbs = make_callbacks(run, eval_cfgs, venv, max_seconds)
     remaining = s["timesteps"] - int(model.num_timesteps)
     if remaining > 0 and not (max_seconds and run.seconds() >= max_seconds):
-        model.learn(remaining, callback=cbs, progress_bar=progress, tb_log_name=s["algo"],
-                    reset_num_timesteps=checkpoint is None)
+        model.learn(
+            remaining,
+            callback=cbs,
+            progress_bar=progress,
+            tb_log_name=s["algo"],
+            reset_num_timesteps=checkpoint is None,
+        )
     else:  # nothing left to learn (a checkpoint past the wall-clock limit): the callback still evaluates
         from stable_baselines3.common.logger import configure
 
@@ -604,12 +792,16 @@ def _train(settings: dict[str, Any], out: str, progress: bool,
     save_model(model, path, meta, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
     if run.history:  # the best model by validation score, with its own JSON
         best = max(run.history, key=lambda r: r["score"])
-        write_meta(os.path.join(out, "best_model.zip"),
-                   {**meta, "selected_at": best["timesteps"], "selected_score": best["score"]})
+        write_meta(
+            os.path.join(out, "best_model.zip"),
+            {**meta, "selected_at": best["timesteps"], "selected_score": best["score"]},
+        )
     if s["checkpoint_every"]:
         write_checkpoint(run, model, venv, complete=True)
-    print(f"saved {path} and model.json after {model.num_timesteps:,} steps in {meta['training_seconds'] / 60:.1f} min",
-          file=sys.stderr)
+    print(
+        f"saved {path} and model.json after {model.num_timesteps:,} steps in {meta['training_seconds'] / 60:.1f} min",
+        file=sys.stderr,
+    )
     return meta
 
 
@@ -626,43 +818,76 @@ def _json_object(ap: argparse.ArgumentParser, flag: str, text: str) -> dict:
 
 # Flags whose value a resumed run takes from its checkpoint, and how to read that value there.
 _RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
-    "algo": lambda s: s["algo"], "scenario": lambda s: s["scenario"], "timesteps": lambda s: s["timesteps"],
-    "num_envs": lambda s: s["num_envs"], "seed": lambda s: s["seed"], "eval_every": lambda s: s["eval_every"],
-    "eval_episodes": lambda s: s["eval_episodes"], "eval_scenarios": lambda s: s["eval_scenarios"],
-    "checkpoint_every": lambda s: s["checkpoint_every"], "threads": lambda s: s["threads"],
-    "max_minutes": lambda s: s["max_minutes"], "reward": lambda s: s["reward"], "hyper": lambda s: s["hyper"],
+    "algo": lambda s: s["algo"],
+    "scenario": lambda s: s["scenario"],
+    "timesteps": lambda s: s["timesteps"],
+    "num_envs": lambda s: s["num_envs"],
+    "seed": lambda s: s["seed"],
+    "eval_every": lambda s: s["eval_every"],
+    "eval_episodes": lambda s: s["eval_episodes"],
+    "eval_scenarios": lambda s: s["eval_scenarios"],
+    "checkpoint_every": lambda s: s["checkpoint_every"],
+    "threads": lambda s: s["threads"],
+    "max_minutes": lambda s: s["max_minutes"],
+    "reward": lambda s: s["reward"],
+    "hyper": lambda s: s["hyper"],
     "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],
     "env": lambda s: {k: v for k, v in s["env_overrides"].items() if k != "action_type"},
 }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m baselines.train_sb3", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m baselines.train_sb3",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--algo", choices=sorted(DEFAULTS), default="ppo")
     ap.add_argument("--scenario", default="train_traps", help="scenario to train on (default train_traps)")
     ap.add_argument("--timesteps", type=int, default=3_000_000, help="agent transitions in all")
     ap.add_argument("--num-envs", type=int, default=32, help="formations stepped together (slots = envs x agents)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/train", help="output folder")
-    ap.add_argument("--resume", metavar="DIR", default="",
-                    help="continue the run in DIR from its newest checkpoint, with its settings")
-    ap.add_argument("--action-type", default=ENV_DEFAULTS["action_type"],
-                    help="apf_residual (default) | position | thrust_torque")
+    ap.add_argument(
+        "--resume",
+        metavar="DIR",
+        default="",
+        help="continue the run in DIR from its newest checkpoint, with its settings",
+    )
+    ap.add_argument(
+        "--action-type", default=ENV_DEFAULTS["action_type"], help="apf_residual (default) | position | thrust_torque"
+    )
     ap.add_argument("--eval-every", type=int, default=500_000, help="steps between evaluations (0: none)")
     ap.add_argument("--eval-episodes", type=int, default=20)
-    ap.add_argument("--eval-scenarios", default="paper_obstacle,forest,wall,u_trap",
-                    help="comma-separated scenarios to evaluate on")
+    ap.add_argument(
+        "--eval-scenarios", default="paper_obstacle,forest,wall,u_trap", help="comma-separated scenarios to evaluate on"
+    )
     ap.add_argument("--checkpoint-every", type=int, default=1_000_000, help="steps between checkpoints (0: none)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (fixed for reproducibility)")
-    ap.add_argument("--max-minutes", type=float, default=0.0,
-                    help="stop (and save) after this much wall time, whatever --timesteps says (0: no limit)")
-    ap.add_argument("--reward", default="", metavar="K=V,...",
-                    help="reward weights for training only, e.g. formation_scale=0.3,collision=30")
-    ap.add_argument("--env", default="", metavar="JSON",
-                    help='env settings over the training defaults, e.g. \'{"num_obstacles_observed": 8}\'')
-    ap.add_argument("--hyper", default="", metavar="JSON",
-                    help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'')
+    ap.add_argument(
+        "--max-minutes",
+        type=float,
+        default=0.0,
+        help="stop (and save) after this much wall time, whatever --timesteps says (0: no limit)",
+    )
+    ap.add_argument(
+        "--reward",
+        default="",
+        metavar="K=V,...",
+        help="reward weights for training only, e.g. formation_scale=0.3,collision=30",
+    )
+    ap.add_argument(
+        "--env",
+        default="",
+        metavar="JSON",
+        help="env settings over the training defaults, e.g. '{\"num_obstacles_observed\": 8}'",
+    )
+    ap.add_argument(
+        "--hyper",
+        default="",
+        metavar="JSON",
+        help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'',
+    )
     ap.add_argument("--no-progress", action="store_true")
     unset = object()
     args = ap.parse_args(argv, namespace=argparse.Namespace(**{a.dest: unset for a in ap._actions if a.dest != "help"}))
@@ -676,47 +901,86 @@ def main(argv: Sequence[str] | None = None) -> int:
         key, eq, value = kv.partition("=")
         number = _float_or_none(value) if eq else None
         if not key or number is None or not math.isfinite(number):
-            ap.error(f"--reward {args.reward!r}: must be KEY=VALUE pairs separated by commas, VALUE a finite "
-                     f"number (bad pair {kv!r})")
+            ap.error(
+                f"--reward {args.reward!r}: must be KEY=VALUE pairs separated by commas, VALUE a finite "
+                f"number (bad pair {kv!r})"
+            )
         reward[key] = number
     hyper, env = (_json_object(ap, flag, text) for flag, text in (("--hyper", args.hyper), ("--env", args.env)))
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
-        settings = make_settings(args.algo, args.scenario, args.timesteps, args.num_envs, args.seed, args.eval_every,
-                                 args.eval_episodes, scen, args.checkpoint_every, args.threads,
-                                 {"action_type": args.action_type, **env}, hyper, command, reward, args.max_minutes)
+        settings = make_settings(
+            args.algo,
+            args.scenario,
+            args.timesteps,
+            args.num_envs,
+            args.seed,
+            args.eval_every,
+            args.eval_episodes,
+            scen,
+            args.checkpoint_every,
+            args.threads,
+            {"action_type": args.action_type, **env},
+            hyper,
+            command,
+            reward,
+            args.max_minutes,
+        )
     except ValueError as e:
         ap.error(str(e))
     if args.resume:
         if not os.path.isdir(args.resume):
             ap.error(f"--resume {args.resume!r}: not a directory (give the --out of the run to continue)")
         if "out" in given and os.path.realpath(args.out) != os.path.realpath(args.resume):
-            ap.error(f"--out {args.out!r} conflicts with --resume {args.resume!r}: a resumed run writes to its own "
-                     "directory (leave --out out)")
+            ap.error(
+                f"--out {args.out!r} conflicts with --resume {args.resume!r}: a resumed run writes to its own "
+                "directory (leave --out out)"
+            )
         try:
             found = latest_checkpoint(args.resume)
         except ValueError as e:
             ap.error(str(e))
         for dest in sorted(given & set(_RESUMED_FLAGS)):
-            mine = {"env": {k: v for k, v in env.items() if k != "action_type"}, "eval_scenarios": scen,
-                    "reward": reward, "hyper": hyper}.get(dest, settings.get(dest))
+            mine = {
+                "env": {k: v for k, v in env.items() if k != "action_type"},
+                "eval_scenarios": scen,
+                "reward": reward,
+                "hyper": hyper,
+            }.get(dest, settings.get(dest))
             if dest == "action_type":
                 mine = args.action_type
             theirs = _RESUMED_FLAGS[dest](found[1]["settings"])
             if json.loads(json.dumps(mine)) != theirs:
                 flag = "--" + dest.replace("_", "-")
-                ap.error(f"{flag} {json.dumps(mine)} conflicts with the run in {args.resume!r}, which has "
-                         f"{json.dumps(theirs)}: a resumed run keeps its settings (leave {flag} out)")
+                ap.error(
+                    f"{flag} {json.dumps(mine)} conflicts with the run in {args.resume!r}, which has "
+                    f"{json.dumps(theirs)}: a resumed run keeps its settings (leave {flag} out)"
+                )
         try:
             resume(args.resume, not args.no_progress, found)
         except (TypeError, ValueError) as e:
             ap.error(str(e))
         return 0
     try:
-        train(args.algo, args.scenario, args.timesteps, args.out, args.num_envs, args.seed, args.eval_every,
-              args.eval_episodes, scen, args.checkpoint_every, args.threads, not args.no_progress,
-              {"action_type": args.action_type, **env}, hyper=hyper, command=command, reward=reward,
-              max_minutes=args.max_minutes)
+        train(
+            args.algo,
+            args.scenario,
+            args.timesteps,
+            args.out,
+            args.num_envs,
+            args.seed,
+            args.eval_every,
+            args.eval_episodes,
+            scen,
+            args.checkpoint_every,
+            args.threads,
+            not args.no_progress,
+            {"action_type": args.action_type, **env},
+            hyper=hyper,
+            command=command,
+            reward=reward,
+            max_minutes=args.max_minutes,
+        )
     except (TypeError, ValueError) as e:
         ap.error(str(e))
     return 0

@@ -23,8 +23,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
@@ -34,9 +32,17 @@ from formation_env.render import RenderOptions, VideoWriter, ffmpeg_available  #
 
 CONFIGS = {
     "3 quadrotors (paper_obstacle)": ("paper_obstacle", {}),
-    "256 quadrotors (16 x 16 grid)": ("paper_obstacle", dict(
-        num_agents=256, formation="grid", formation_spacing=1.0, start="slots", obstacles=((22.0, 0.0, 0.5),),
-        bounds=dict(x=(-12.0, 36.0), y=(-12.0, 12.0), z=(0.0, 4.0)))),
+    "256 quadrotors (16 x 16 grid)": (
+        "paper_obstacle",
+        dict(
+            num_agents=256,
+            formation="grid",
+            formation_spacing=1.0,
+            start="slots",
+            obstacles=((22.0, 0.0, 0.5),),
+            bounds=dict(x=(-12.0, 36.0), y=(-12.0, 12.0), z=(0.0, 4.0)),
+        ),
+    ),
 }
 
 
@@ -64,11 +70,15 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
     repeats = 5 if args.quick else args.repeats
-    print(f"# render cost, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        f"# render cost, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}"
+    )
     print(f"load average {os.getloadavg()[0]:.1f}")
-    print(f"{'configuration':32s} {'frame':>11s} {'lanczos (default)':>30s} {'box':>30s} {'mp4 append':>30s} "
-          f"{'env step (apf policy)':>30s}")
+    print(
+        f"{'configuration':32s} {'frame':>11s} {'lanczos (default)':>30s} {'box':>30s} {'mp4 append':>30s} "
+        f"{'env step (apf policy)':>30s}"
+    )
     for label, (scenario, overrides) in CONFIGS.items():
         env = formation_env.parallel_env(scenario, render_mode="rgb_array", **overrides)
         policy = make_policy("apf", env)
@@ -79,7 +89,7 @@ def main(argv=None) -> int:
             obs, *_ = env.step(policy(obs))
             cpu.append(time.process_time() - c)
             wall.append(time.perf_counter() - t)
-        steps = (cpu[len(cpu) // 2:], wall[len(wall) // 2:])
+        steps = (cpu[len(cpu) // 2 :], wall[len(wall) // 2 :])
         lanczos = _times(env.render, repeats)
         env.render_options = RenderOptions(resample="box")
         box = _times(env.render, repeats)
@@ -92,8 +102,7 @@ def main(argv=None) -> int:
                 enc = _fmt(_times(lambda: w.append(frame), repeats))
                 w.close()
         h, wd, _ = frame.shape
-        print(f"{label:32s} {f'{wd}x{h}':>11s} {_fmt(lanczos):>30s} {_fmt(box):>30s} {enc:>30s} "
-              f"{_fmt(steps):>24s}")
+        print(f"{label:32s} {f'{wd}x{h}':>11s} {_fmt(lanczos):>30s} {_fmt(box):>30s} {enc:>30s} {_fmt(steps):>24s}")
     return 0
 
 

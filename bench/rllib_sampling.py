@@ -44,6 +44,7 @@ def build(adapter: str, runners: int, envs: int, scenario: str, seed: int):
 
     cfg = build_config(scenario, num_env_runners=runners, envs_per_runner=envs, seed=seed)
     if adapter == "pettingzoo":
+
         def make(env_config):
             env_config = dict(env_config)
             return ParallelPettingZooEnv(formation_env.parallel_env(env_config.pop("scenario"), **env_config))
@@ -58,6 +59,7 @@ def build(adapter: str, runners: int, envs: int, scenario: str, seed: int):
 def sample_round(algo, runners: int, steps: int) -> tuple[float, int, int, float]:
     """Every runner samples ``steps`` env steps; returns the wall time, the env and agent steps
     of all runners, and the CPU time the runners' processes spent (all their threads)."""
+
     def work(runner):
         c0 = time.process_time()
         eps = runner.sample(num_timesteps=steps, explore=True)
@@ -72,16 +74,22 @@ def sample_round(algo, runners: int, steps: int) -> tuple[float, int, int, float
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--adapters", default="core,pettingzoo", help="adapters compared (the first is also timed per runner count)")
+    ap.add_argument(
+        "--adapters", default="core,pettingzoo", help="adapters compared (the first is also timed per runner count)"
+    )
     ap.add_argument("--runners", default="1,2", help="numbers of env runners, comma-separated (each 0..cores)")
     ap.add_argument("--envs", default="1", help="sub-envs per env runner, comma-separated")
     ap.add_argument("--scenario", default="paper_obstacle")
     ap.add_argument("--steps", type=int, default=1000, help="env steps per runner and round")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--compare-rounds", type=int, default=6,
-                    help="rounds of the adapter comparison: both adapters sampling in the driver (0 runners), "
-                         "alternating round by round so that a changing machine load hits both alike (0: skip)")
+    ap.add_argument(
+        "--compare-rounds",
+        type=int,
+        default=6,
+        help="rounds of the adapter comparison: both adapters sampling in the driver (0 runners), "
+        "alternating round by round so that a changing machine load hits both alike (0: skip)",
+    )
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     if not loopback_only():
@@ -93,8 +101,13 @@ def main(argv=None) -> int:
 
     import ray
 
-    ray.init(num_cpus=cores, include_dashboard=False, object_store_memory=200 * 1024**2,
-             _temp_dir=os.environ.get("RAY_TMPDIR"), log_to_driver=False)
+    ray.init(
+        num_cpus=cores,
+        include_dashboard=False,
+        object_store_memory=200 * 1024**2,
+        _temp_dir=os.environ.get("RAY_TMPDIR"),
+        log_to_driver=False,
+    )
     from baselines.train_rllib import DEFAULTS, MODEL, env_settings
 
     env_config = {"scenario": args.scenario, **env_settings()}
@@ -114,12 +127,17 @@ def main(argv=None) -> int:
                 per_cpu[a].append(env_steps / cpu)
         for a in adapters:
             algos[a].stop()
-            comparison[a] = {"env_steps_per_s_median": statistics.median(rates[a]), "env_steps_per_s_all": rates[a],
-                             "env_steps_per_cpu_s_median": statistics.median(per_cpu[a]),
-                             "env_steps_per_cpu_s_all": per_cpu[a]}
-            print(f"{a:10s} in the driver, alternating: {comparison[a]['env_steps_per_s_median']:8.0f} env-steps/s, "
-                  f"{comparison[a]['env_steps_per_cpu_s_median']:8.0f} per CPU-second (medians of {args.compare_rounds})",
-                  flush=True)
+            comparison[a] = {
+                "env_steps_per_s_median": statistics.median(rates[a]),
+                "env_steps_per_s_all": rates[a],
+                "env_steps_per_cpu_s_median": statistics.median(per_cpu[a]),
+                "env_steps_per_cpu_s_all": per_cpu[a],
+            }
+            print(
+                f"{a:10s} in the driver, alternating: {comparison[a]['env_steps_per_s_median']:8.0f} env-steps/s, "
+                f"{comparison[a]['env_steps_per_cpu_s_median']:8.0f} per CPU-second (medians of {args.compare_rounds})",
+                flush=True,
+            )
     for adapter in adapters[:1]:
         for k in runner_counts:
             for e in (int(x) for x in args.envs.split(",")):
@@ -128,20 +146,41 @@ def main(argv=None) -> int:
                 rounds = [sample_round(algo, k, args.steps) for _ in range(args.repeats)]
                 algo.stop()
                 dt, env_steps, agent_steps, cpu = sorted(rounds, key=lambda r: r[1] / r[0])[len(rounds) // 2]
-                row = {"adapter": adapter, "env_runners": k, "envs_per_runner": e, "env_steps": env_steps,
-                       "agent_steps": agent_steps, "seconds": dt, "runner_cpu_seconds": cpu,
-                       "env_steps_per_s": env_steps / dt, "agent_steps_per_s": agent_steps / dt,
-                       "env_steps_per_runner_cpu_s": env_steps / cpu, "agent_steps_per_runner_cpu_s": agent_steps / cpu,
-                       "env_steps_per_s_all": [r[1] / r[0] for r in rounds]}
+                row = {
+                    "adapter": adapter,
+                    "env_runners": k,
+                    "envs_per_runner": e,
+                    "env_steps": env_steps,
+                    "agent_steps": agent_steps,
+                    "seconds": dt,
+                    "runner_cpu_seconds": cpu,
+                    "env_steps_per_s": env_steps / dt,
+                    "agent_steps_per_s": agent_steps / dt,
+                    "env_steps_per_runner_cpu_s": env_steps / cpu,
+                    "agent_steps_per_runner_cpu_s": agent_steps / cpu,
+                    "env_steps_per_s_all": [r[1] / r[0] for r in rounds],
+                }
                 rows.append(row)
-                print(f"{adapter:10s} runners {k}  envs/runner {e:2d}  {row['env_steps_per_s']:8.0f} env-steps/s  "
-                      f"{row['agent_steps_per_s']:8.0f} agent-steps/s  (per runner CPU-second: "
-                      f"{row['env_steps_per_runner_cpu_s']:6.0f} env-steps, {row['agent_steps_per_runner_cpu_s']:6.0f} agent-steps)",
-                      flush=True)
+                print(
+                    f"{adapter:10s} runners {k}  envs/runner {e:2d}  {row['env_steps_per_s']:8.0f} env-steps/s  "
+                    f"{row['agent_steps_per_s']:8.0f} agent-steps/s  (per runner CPU-second: "
+                    f"{row['env_steps_per_runner_cpu_s']:6.0f} env-steps, {row['agent_steps_per_runner_cpu_s']:6.0f} agent-steps)",
+                    flush=True,
+                )
     ray.shutdown()
-    meta = {"scenario": args.scenario, "env_config": env_config, "cores": cores, "python": platform.python_version(),
-            "ray": ray.__version__, "load_average": os.getloadavg(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "steps_per_round": args.steps, "repeats": args.repeats, "ppo": DEFAULTS, "model": MODEL}
+    meta = {
+        "scenario": args.scenario,
+        "env_config": env_config,
+        "cores": cores,
+        "python": platform.python_version(),
+        "ray": ray.__version__,
+        "load_average": os.getloadavg(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "steps_per_round": args.steps,
+        "repeats": args.repeats,
+        "ppo": DEFAULTS,
+        "model": MODEL,
+    }
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"meta": meta, "adapter_comparison": comparison, "rows": rows}, f, indent=1)

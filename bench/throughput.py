@@ -45,8 +45,12 @@ def _one_run(step, min_time_s):
         t = time.perf_counter() - t0
         if t >= min_time_s:
             break
-    return {"wall_s": t, "env_steps_per_s": env_steps / t, "agent_steps_per_s": agent_steps / t,
-            "reset_frac": reset_s / t}
+    return {
+        "wall_s": t,
+        "env_steps_per_s": env_steps / t,
+        "agent_steps_per_s": agent_steps / t,
+        "reset_frac": reset_s / t,
+    }
 
 
 def measure(step, min_time_s=3.0, repeats=3, warmup_s=1.0):
@@ -87,7 +91,6 @@ def parallel_env_stepper(num_agents):
 
 
 def core_stepper(num_envs, num_agents):
-    import formation_env
     from formation_env.core import FormationCore
 
     cfg = _config(num_agents)
@@ -131,8 +134,15 @@ def _overrides(num_agents):
         return {"scenario": "paper_obstacle"}
     # More agents: a grid formation in the same arena, the paper's obstacles removed (they sit on
     # the lanes of the triangle); bounds widened to hold 32 quadrotors.
-    return {"scenario": "paper_obstacle", "num_agents": num_agents, "formation": "grid", "obstacles": (),
-            "formation_spacing": 1.0, "start": "slots", "bounds": {"x": (-12.0, 24.0), "y": (-12.0, 12.0), "z": (0.0, 4.0)}}
+    return {
+        "scenario": "paper_obstacle",
+        "num_agents": num_agents,
+        "formation": "grid",
+        "obstacles": (),
+        "formation_spacing": 1.0,
+        "start": "slots",
+        "bounds": {"x": (-12.0, 24.0), "y": (-12.0, 12.0), "z": (0.0, 4.0)},
+    }
 
 
 def _config(num_agents):
@@ -150,9 +160,15 @@ def run_one(kind, num_envs, num_agents, min_time, repeats):
 
     step, dt, cfg = STEPPERS[kind](num_envs, num_agents)
     res = measure(step, min_time_s=min_time, repeats=repeats)
-    res.update(kind=kind, num_envs=num_envs, num_agents=num_agents, dt=dt, sim_dt=cfg.sim_dt,
-               agent_sim_s_per_s=res["agent_steps_per_s"] * dt,
-               peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    res.update(
+        kind=kind,
+        num_envs=num_envs,
+        num_agents=num_agents,
+        dt=dt,
+        sim_dt=cfg.sim_dt,
+        agent_sim_s_per_s=res["agent_steps_per_s"] * dt,
+        peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    )
     return res
 
 
@@ -201,8 +217,13 @@ def physics_only(num_agents=12288, repeats=5):
         out[name] = (time.perf_counter() - t0) / repeats
         out[name + "_state"] = res
     diff = float(np.abs(out["numpy_state"] - out["numba_state"]).max())
-    return {"num_agents": num_agents, "numpy_s": out["numpy"], "numba_s": out["numba"],
-            "speedup": out["numpy"] / out["numba"], "max_state_difference": diff}
+    return {
+        "num_agents": num_agents,
+        "numpy_s": out["numpy"],
+        "numba_s": out["numba"],
+        "speedup": out["numpy"] / out["numba"],
+        "max_state_difference": diff,
+    }
 
 
 # ----------------------------------------------------------------------------- PPO share
@@ -225,6 +246,7 @@ def ppo_env_share(num_envs=16, timesteps=40_000):
                 return fn(*a, **k)
             finally:
                 spent["t"] += time.perf_counter() - t0
+
         return wrapper
 
     venv.step_wait, venv.reset = timed(inner_step), timed(inner_reset)
@@ -232,8 +254,14 @@ def ppo_env_share(num_envs=16, timesteps=40_000):
     t0 = time.perf_counter()
     model.learn(timesteps)
     wall = time.perf_counter() - t0
-    return {"num_envs": num_envs, "slots": venv.num_envs, "timesteps": timesteps, "wall_s": wall,
-            "env_s": spent["t"], "env_share": spent["t"] / wall}
+    return {
+        "num_envs": num_envs,
+        "slots": venv.num_envs,
+        "timesteps": timesteps,
+        "wall_s": wall,
+        "env_s": spent["t"],
+        "env_share": spent["t"] / wall,
+    }
 
 
 # ----------------------------------------------------------------------------- start-up
@@ -259,8 +287,9 @@ def start_time(envs: int, cache_dir: str | None) -> float:
         env["NUMBA_CACHE_DIR"] = cache_dir
     else:
         env.pop("NUMBA_CACHE_DIR", None)
-    out = subprocess.run([sys.executable, "-c", START_SNIPPET.format(envs=envs)], capture_output=True, text=True,
-                         check=True, env=env).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", START_SNIPPET.format(envs=envs)], capture_output=True, text=True, check=True, env=env
+    ).stdout
     return float(out.strip().splitlines()[-1])
 
 
@@ -292,24 +321,38 @@ def fmt(x):
 
 def plan(quick):
     if quick:
-        return ([("parallel_env", 1, 3)] + [("core", b, 3) for b in (1, 1024, 4096)] + [("sb3", 4096, 3)]
-                + [("core", 256, n) for n in (8, 32)])
-    return ([("parallel_env", 1, 3)] + [(k, b, 3) for k in ("core", "sb3") for b in (1, 64, 1024, 4096)]
-            + [("core", 256, n) for n in (3, 8, 16, 32)])
+        return (
+            [("parallel_env", 1, 3)]
+            + [("core", b, 3) for b in (1, 1024, 4096)]
+            + [("sb3", 4096, 3)]
+            + [("core", 256, n) for n in (8, 32)]
+        )
+    return (
+        [("parallel_env", 1, 3)]
+        + [(k, b, 3) for k in ("core", "sb3") for b in (1, 64, 1024, 4096)]
+        + [("core", 256, n) for n in (3, 8, 16, 32)]
+    )
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true", help="fewer configurations, 1 s runs")
     ap.add_argument("--min-time", type=float, default=3.0, help="seconds per timed run (default 3)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per configuration (default 3)")
     ap.add_argument("--peers", metavar="DIR", help="folder of the peers' bench-peers JSON results to show beside ours")
     ap.add_argument("--ppo", action="store_true", help="measure the env's share of SB3 PPO's wall time (16 envs)")
-    ap.add_argument("--out", default=os.path.join(HERE, "results.json"), help="JSON output (default bench/results.json)")
+    ap.add_argument(
+        "--out", default=os.path.join(HERE, "results.json"), help="JSON output (default bench/results.json)"
+    )
     ap.add_argument("--one", nargs=3, metavar=("KIND", "B", "N"), help=argparse.SUPPRESS)
     ap.add_argument("--start-only", action="store_true", help="only the cold and warm start rows")
-    ap.add_argument("--compare-only", action="store_true",
-                    help="do not measure: compare the rows already in --out with the --peers results")
+    ap.add_argument(
+        "--compare-only",
+        action="store_true",
+        help="do not measure: compare the rows already in --out with the --peers results",
+    )
     args = ap.parse_args(argv)
     if args.compare_only:
         if not args.peers:
@@ -328,37 +371,65 @@ def main(argv=None):
         return 0
     min_time = 1.0 if args.quick else args.min_time
     rows = []
-    hdr = (f"{'entry point':14s} {'envs':>5s} {'agents':>6s} {'env-steps/s':>12s} {'agent-steps/s':>14s} "
-           f"{'agent-sim-s/s':>14s} {'spread (agent-sim-s/s)':>24s} {'reset%':>6s} {'peak MiB':>9s}")
-    print(f"formation_env throughput, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores")
+    hdr = (
+        f"{'entry point':14s} {'envs':>5s} {'agents':>6s} {'env-steps/s':>12s} {'agent-steps/s':>14s} "
+        f"{'agent-sim-s/s':>14s} {'spread (agent-sim-s/s)':>24s} {'reset%':>6s} {'peak MiB':>9s}"
+    )
+    print(
+        f"formation_env throughput, {datetime.date.today()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores"
+    )
     print(hdr)
     for kind, b, n in plan(args.quick):
-        cmd = [sys.executable, os.path.abspath(__file__), "--one", kind, str(b), str(n),
-               "--min-time", str(min_time), "--repeats", str(args.repeats)]
+        cmd = [
+            sys.executable,
+            os.path.abspath(__file__),
+            "--one",
+            kind,
+            str(b),
+            str(n),
+            "--min-time",
+            str(min_time),
+            "--repeats",
+            str(args.repeats),
+        ]
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
         r = json.loads(out)
         rows.append(r)
         spread = f"{fmt(r['agent_steps_per_s_min'] * r['dt'])}..{fmt(r['agent_steps_per_s_max'] * r['dt'])}"
-        print(f"{kind:14s} {b:5d} {n:6d} {fmt(r['env_steps_per_s']):>12s} {fmt(r['agent_steps_per_s']):>14s} "
-              f"{fmt(r['agent_sim_s_per_s']):>14s} {spread:>24s} {100 * r['reset_frac']:6.1f} {r['peak_rss_mib']:9.0f}",
-              flush=True)
-    per_agent = {r["num_agents"]: 1e9 / r["agent_steps_per_s"] for r in rows if r["kind"] == "core" and r["num_envs"] == 256}
+        print(
+            f"{kind:14s} {b:5d} {n:6d} {fmt(r['env_steps_per_s']):>12s} {fmt(r['agent_steps_per_s']):>14s} "
+            f"{fmt(r['agent_sim_s_per_s']):>14s} {spread:>24s} {100 * r['reset_frac']:6.1f} {r['peak_rss_mib']:9.0f}",
+            flush=True,
+        )
+    per_agent = {
+        r["num_agents"]: 1e9 / r["agent_steps_per_s"] for r in rows if r["kind"] == "core" and r["num_envs"] == 256
+    }
     if per_agent:
-        print("cost per agent-step (ns) at 256 envs by agents per env: "
-              + ", ".join(f"N={k}: {v:.0f}" for k, v in sorted(per_agent.items())))
-    result = {"date": str(datetime.date.today()), "machine": platform.platform(), "cpu_count": os.cpu_count(),
-              "rows": rows}
+        print(
+            "cost per agent-step (ns) at 256 envs by agents per env: "
+            + ", ".join(f"N={k}: {v:.0f}" for k, v in sorted(per_agent.items()))
+        )
+    result = {
+        "date": str(datetime.date.today()),
+        "machine": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "rows": rows,
+    }
     result["start"] = start_rows()
     ph = physics_only()
     result["physics_only"] = ph
-    print(f"physics of one agent step, {ph['num_agents']} agents: numpy {1e3 * ph['numpy_s']:.1f} ms, "
-          f"numba {1e3 * ph['numba_s']:.1f} ms ({ph['speedup']:.0f}x; states agree to {ph['max_state_difference']:.1e})")
+    print(
+        f"physics of one agent step, {ph['num_agents']} agents: numpy {1e3 * ph['numpy_s']:.1f} ms, "
+        f"numba {1e3 * ph['numba_s']:.1f} ms ({ph['speedup']:.0f}x; states agree to {ph['max_state_difference']:.1e})"
+    )
     if args.ppo:
         share = ppo_env_share()
         result["ppo"] = share
-        print(f"SB3 PPO, default MLP, {share['num_envs']} envs ({share['slots']} slots), {share['timesteps']} steps: "
-              f"{100 * share['env_share']:.1f}% of {share['wall_s']:.1f} s in the env")
+        print(
+            f"SB3 PPO, default MLP, {share['num_envs']} envs ({share['slots']} slots), {share['timesteps']} steps: "
+            f"{100 * share['env_share']:.1f}% of {share['wall_s']:.1f} s in the env"
+        )
     if args.peers:
         result["peers"] = peers_table(args.peers, rows)
     with open(args.out, "w") as f:

@@ -62,8 +62,10 @@ def figure(name: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, len(seeds), figsize=(6.5 * len(seeds), 3.9), squeeze=False)
     for ax, seed, ep in zip(axes[0], seeds, eps):
         _draw(ax, cfg, ep, fly=name not in MIXTURES)
-        ax.set_title(f"{name}, seed {seed}" + ("" if name in MIXTURES else f": APF + PD, success {ep['success']:.0f}"),
-                     fontsize=10)
+        ax.set_title(
+            f"{name}, seed {seed}" + ("" if name in MIXTURES else f": APF + PD, success {ep['success']:.0f}"),
+            fontsize=10,
+        )
         ax.set_xlabel("x (m)")
     axes[0, 0].set_ylabel("y (m)")
     axes[0, 0].legend(fontsize=7, loc="lower left")

@@ -24,13 +24,26 @@ from agilerl.algorithms import IPPO
 import formation_env
 
 
-def train(steps: int = 3000, learn_step: int = 500, scenario: str = "paper_obstacle", episode_seconds: float = 10.0,
-          seed: int = 0) -> dict:
+def train(
+    steps: int = 3000,
+    learn_step: int = 500,
+    scenario: str = "paper_obstacle",
+    episode_seconds: float = 10.0,
+    seed: int = 0,
+) -> dict:
     torch.manual_seed(seed)
     env = formation_env.parallel_env(scenario, agent_set="fixed", episode_seconds=episode_seconds)
     ids = env.possible_agents
-    agent = IPPO([env.observation_space(a) for a in ids], [env.action_space(a) for a in ids], agent_ids=ids,
-                 learn_step=learn_step, batch_size=125, update_epochs=2, lr=3e-4, device="cpu")
+    agent = IPPO(
+        [env.observation_space(a) for a in ids],
+        [env.action_space(a) for a in ids],
+        agent_ids=ids,
+        learn_step=learn_step,
+        batch_size=125,
+        update_epochs=2,
+        lr=3e-4,
+        device="cpu",
+    )
     obs, _ = env.reset(seed=seed)
     obs = {a: o[None] for a, o in obs.items()}  # AgileRL batches: one environment
     done = {a: np.zeros(1) for a in ids}

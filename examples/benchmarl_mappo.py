@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import math
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from benchmarl.algorithms import MappoConfig
 from benchmarl.environments.common import Task, TaskClass
@@ -37,9 +37,14 @@ class FormationTaskClass(TaskClass):
     def get_env_fun(self, num_envs: int, continuous_actions: bool, seed: int | None, device) -> Callable[[], EnvBase]:
         config = dict(self.config)
         scenario = config.pop("scenario", "paper_obstacle")
-        return lambda: PettingZooWrapper(FlatInfo(formation_env.parallel_env(scenario, agent_set="fixed", **config)),
-                                         done_on_any=False, use_mask=False, return_state=True, seed=seed,
-                                         device=device)
+        return lambda: PettingZooWrapper(
+            FlatInfo(formation_env.parallel_env(scenario, agent_set="fixed", **config)),
+            done_on_any=False,
+            use_mask=False,
+            return_state=True,
+            seed=seed,
+            device=device,
+        )
 
     def supports_continuous_actions(self) -> bool:
         return True
@@ -108,8 +113,13 @@ class Episodes(Callback):
         ended = batch.get(("next", "done")).reshape(-1)
         info = batch.get(("next", "quad", "info")).reshape(len(ended), -1)  # (steps, agents)
         for k in ended.nonzero().reshape(-1).tolist():
-            self.episodes.append({key.split("/", 1)[1]: float(info[k][key][0]) for key in info.keys()
-                                  if key.startswith("formation_episode/")})
+            self.episodes.append(
+                {
+                    key.split("/", 1)[1]: float(info[k][key][0])
+                    for key in info.keys()
+                    if key.startswith("formation_episode/")
+                }
+            )
 
     def on_train_end(self, training_td, group: str) -> None:
         for key in ("loss_objective", "loss_critic", "loss_entropy"):
@@ -117,8 +127,14 @@ class Episodes(Callback):
                 self.losses.extend(training_td.get(key).reshape(-1).tolist())
 
 
-def train(frames: int = 3000, frames_per_batch: int = 1000, scenario: str = "paper_obstacle",
-          episode_seconds: float = 10.0, seed: int = 0, out: str | None = None) -> dict:
+def train(
+    frames: int = 3000,
+    frames_per_batch: int = 1000,
+    scenario: str = "paper_obstacle",
+    episode_seconds: float = 10.0,
+    seed: int = 0,
+    out: str | None = None,
+) -> dict:
     task = FormationTask.FORMATION.get_task(config={"scenario": scenario, "episode_seconds": episode_seconds})
     cfg = ExperimentConfig.get_from_yaml()
     cfg.max_n_frames = frames
@@ -136,8 +152,15 @@ def train(frames: int = 3000, frames_per_batch: int = 1000, scenario: str = "pap
         cfg.save_folder = str(Path(out or tmp).resolve())
         Path(cfg.save_folder).mkdir(parents=True, exist_ok=True)
         cb = Episodes()
-        exp = Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=MlpConfig.get_from_yaml(),
-                         critic_model_config=MlpConfig.get_from_yaml(), seed=seed, config=cfg, callbacks=[cb])
+        exp = Experiment(
+            task=task,
+            algorithm_config=MappoConfig.get_from_yaml(),
+            model_config=MlpConfig.get_from_yaml(),
+            critic_model_config=MlpConfig.get_from_yaml(),
+            seed=seed,
+            config=cfg,
+            callbacks=[cb],
+        )
         exp.run()
     return {"losses": cb.losses, "episodes": cb.episodes, "frames": frames}
 

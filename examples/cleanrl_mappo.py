@@ -34,7 +34,9 @@ class Agent(nn.Module):
         super().__init__()
         self.actor = nn.Sequential(layer(obs_dim, 64), nn.Tanh(), layer(64, 64), nn.Tanh(), layer(64, act_dim, 0.01))
         self.log_std = nn.Parameter(torch.full((act_dim,), -0.5))
-        self.critic = nn.Sequential(layer(state_dim + n, 128), nn.Tanh(), layer(128, 128), nn.Tanh(), layer(128, 1, 1.0))
+        self.critic = nn.Sequential(
+            layer(state_dim + n, 128), nn.Tanh(), layer(128, 128), nn.Tanh(), layer(128, 1, 1.0)
+        )
 
     def value(self, state_id: torch.Tensor) -> torch.Tensor:
         return self.critic(state_id).squeeze(-1)
@@ -43,11 +45,24 @@ class Agent(nn.Module):
         return Normal(self.actor(obs), self.log_std.exp())
 
 
-def train(steps: int = 4096, envs: int = 4, rollout: int = 128, scenario: str = "paper_obstacle",
-          episode_seconds: float = 10.0, seed: int = 0, lr: float = 3e-4, gamma: float = 0.99, lam: float = 0.95,
-          epochs: int = 4, minibatches: int = 4, clip: float = 0.2) -> dict:
+def train(
+    steps: int = 4096,
+    envs: int = 4,
+    rollout: int = 128,
+    scenario: str = "paper_obstacle",
+    episode_seconds: float = 10.0,
+    seed: int = 0,
+    lr: float = 3e-4,
+    gamma: float = 0.99,
+    lam: float = 0.95,
+    epochs: int = 4,
+    minibatches: int = 4,
+    clip: float = 0.2,
+) -> dict:
     torch.manual_seed(seed)
-    pool = [formation_env.parallel_env(scenario, agent_set="fixed", episode_seconds=episode_seconds) for _ in range(envs)]
+    pool = [
+        formation_env.parallel_env(scenario, agent_set="fixed", episode_seconds=episode_seconds) for _ in range(envs)
+    ]
     ids = pool[0].possible_agents
     n = len(ids)
     obs_dim = pool[0].observation_space(ids[0]).shape[0]
@@ -63,9 +78,19 @@ def train(steps: int = 4096, envs: int = 4, rollout: int = 128, scenario: str = 
     resets = [seed + k for k in range(envs)]
     cur = [observe(env, env.reset(seed=resets[k])[0]) for k, env in enumerate(pool)]
     E, T = envs, rollout
-    buf = {k: np.zeros((T, E, n) + s, np.float32) for k, s in
-           (("obs", (obs_dim,)), ("state", (state_dim + n,)), ("act", (act_dim,)), ("logp", ()), ("rew", ()),
-            ("done", ()), ("val", ()), ("mask", ()))}
+    buf = {
+        k: np.zeros((T, E, n) + s, np.float32)
+        for k, s in (
+            ("obs", (obs_dim,)),
+            ("state", (state_dim + n,)),
+            ("act", (act_dim,)),
+            ("logp", ()),
+            ("rew", ()),
+            ("done", ()),
+            ("val", ()),
+            ("mask", ()),
+        )
+    }
     done = np.zeros((E, n), np.float32)
     mask = np.ones((E, n), np.float32)
     losses, episodes, t = [], [], 0
@@ -78,8 +103,15 @@ def train(steps: int = 4096, envs: int = 4, rollout: int = 128, scenario: str = 
                 act = d.sample()
                 logp = d.log_prob(act).sum(-1)
                 val = agent.value(torch.as_tensor(state))
-            for k, v in (("obs", obs), ("state", state), ("act", act.numpy()), ("logp", logp.numpy()),
-                         ("val", val.numpy()), ("done", done), ("mask", mask)):
+            for k, v in (
+                ("obs", obs),
+                ("state", state),
+                ("act", act.numpy()),
+                ("logp", logp.numpy()),
+                ("val", val.numpy()),
+                ("done", done),
+                ("mask", mask),
+            ):
                 buf[k][step] = v
             for e, env in enumerate(pool):
                 o, r, term, trunc, info = env.step({a: np.clip(act[e, i].numpy(), -1, 1) for i, a in enumerate(ids)})

@@ -48,8 +48,9 @@ class Episodes(BaseCallback):
         return True
 
 
-def train(steps: int = 4096, envs: int = 2, scenario: str = "paper_obstacle", episode_seconds: float = 10.0,
-          seed: int = 0) -> dict:
+def train(
+    steps: int = 4096, envs: int = 2, scenario: str = "paper_obstacle", episode_seconds: float = 10.0, seed: int = 0
+) -> dict:
     venv = SubprocVecEnv([make_env(seed + k, scenario, episode_seconds) for k in range(envs)])
     try:
         model = PPO("MlpPolicy", venv, n_steps=512, batch_size=256, n_epochs=2, seed=seed, device="cpu")
@@ -69,8 +70,10 @@ def main() -> None:
     args = ap.parse_args()
     out = train(args.steps, args.envs, args.scenario)
     ok = all(math.isfinite(v) for v in out["losses"].values())
-    print(f"{out['steps']} steps, {len(out['episodes'])} episodes, losses finite: {ok}, "
-          f"mean success {np.mean([m['success'] for m in out['episodes']]):.2f}")
+    print(
+        f"{out['steps']} steps, {len(out['episodes'])} episodes, losses finite: {ok}, "
+        f"mean success {np.mean([m['success'] for m in out['episodes']]):.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ class Episodes(BaseCallback):
         for k in range(0, len(infos), self.agents):  # slots k .. k+N-1 are one formation
             if "formation_episode" in infos[k]:
                 self.metrics.append(infos[k]["formation_episode"])
-            self.placeholders += sum(not i.get("active", True) for i in infos[k:k + self.agents])
+            self.placeholders += sum(not i.get("active", True) for i in infos[k : k + self.agents])
         return True
 
 
@@ -54,8 +54,9 @@ def make_venv(envs: int, scenario: str = "paper_obstacle", episode_seconds: floa
     return VecMonitor(venv), env.num_agents_total
 
 
-def train(steps: int = 4096, envs: int = 4, scenario: str = "paper_obstacle", episode_seconds: float = 10.0,
-          seed: int = 0) -> dict:
+def train(
+    steps: int = 4096, envs: int = 4, scenario: str = "paper_obstacle", episode_seconds: float = 10.0, seed: int = 0
+) -> dict:
     venv, n = make_venv(envs, scenario, episode_seconds)
     # SuperSuit's SB3 wrapper has no working seed() (its ConcatVecEnv lacks one), so PPO gets no
     # seed= and the formations are seeded through the ConcatVecEnv's reset; later resets continue
@@ -78,8 +79,10 @@ def main() -> None:
     args = ap.parse_args()
     out = train(args.steps, args.envs, args.scenario)
     ok = all(math.isfinite(v) for v in out["losses"].values())
-    print(f"{out['steps']} agent-steps, {len(out['episodes'])} formation episodes, losses finite: {ok}, "
-          f"mean success {np.mean([m['success'] for m in out['episodes']]):.2f}")
+    print(
+        f"{out['steps']} agent-steps, {len(out['episodes'])} formation episodes, losses finite: {ok}, "
+        f"mean success {np.mean([m['success'] for m in out['episodes']]):.2f}"
+    )
 
 
 if __name__ == "__main__":

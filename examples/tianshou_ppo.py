@@ -25,11 +25,10 @@ from tianshou.algorithm.optim import AdamOptimizerFactory
 from tianshou.data import Collector, VectorReplayBuffer
 from tianshou.env import DummyVectorEnv
 from tianshou.trainer import OnPolicyTrainerParams
+from tianshou.utils.logger.logger_base import LazyLogger
 from tianshou.utils.net.common import Net
 from tianshou.utils.net.continuous import ContinuousActorProbabilistic, ContinuousCritic
 from torch.distributions import Independent, Normal
-
-from tianshou.utils.logger.logger_base import LazyLogger
 
 import formation_env  # noqa: F401  (registers formation_env/Formation-v0)
 
@@ -72,30 +71,53 @@ class Episodes(gymnasium.Wrapper):
         return out
 
 
-def train(steps: int = 4096, envs: int = 4, scenario: str = "paper_obstacle", episode_seconds: float = 10.0,
-          seed: int = 0) -> dict:
+def train(
+    steps: int = 4096, envs: int = 4, scenario: str = "paper_obstacle", episode_seconds: float = 10.0, seed: int = 0
+) -> dict:
     torch.manual_seed(seed)
     episodes: list[dict] = []
-    venv = DummyVectorEnv([lambda: Episodes(gymnasium.make(ENV_ID, scenario=scenario, episode_seconds=episode_seconds),
-                                            episodes) for _ in range(envs)])
+    venv = DummyVectorEnv(
+        [
+            lambda: Episodes(gymnasium.make(ENV_ID, scenario=scenario, episode_seconds=episode_seconds), episodes)
+            for _ in range(envs)
+        ]
+    )
     venv.seed(seed)
     probe = gymnasium.make(ENV_ID, scenario=scenario, episode_seconds=episode_seconds)
     obs_shape, act_shape = probe.observation_space.shape, probe.action_space.shape
-    actor = ContinuousActorProbabilistic(preprocess_net=Net(state_shape=obs_shape, hidden_sizes=[64, 64],
-                                                            activation=torch.nn.Tanh),
-                                         action_shape=act_shape, unbounded=True)
-    critic = ContinuousCritic(preprocess_net=Net(state_shape=obs_shape, hidden_sizes=[64, 64],
-                                                 activation=torch.nn.Tanh))
-    policy = ProbabilisticActorPolicy(actor=actor, dist_fn=lambda loc_scale: Independent(Normal(*loc_scale), 1),
-                                      action_space=probe.action_space, observation_space=probe.observation_space)
+    actor = ContinuousActorProbabilistic(
+        preprocess_net=Net(state_shape=obs_shape, hidden_sizes=[64, 64], activation=torch.nn.Tanh),
+        action_shape=act_shape,
+        unbounded=True,
+    )
+    critic = ContinuousCritic(
+        preprocess_net=Net(state_shape=obs_shape, hidden_sizes=[64, 64], activation=torch.nn.Tanh)
+    )
+    policy = ProbabilisticActorPolicy(
+        actor=actor,
+        dist_fn=lambda loc_scale: Independent(Normal(*loc_scale), 1),
+        action_space=probe.action_space,
+        observation_space=probe.observation_space,
+    )
     algo = PPO(policy=policy, critic=critic, optim=AdamOptimizerFactory(lr=3e-4), max_grad_norm=0.5)
     collector = Collector(algo, venv, VectorReplayBuffer(1024, envs), exploration_noise=False)
     collector.reset()
     logger = Losses()
-    algo.run_training(OnPolicyTrainerParams(
-        training_collector=collector, max_epochs=1, epoch_num_steps=steps, collection_step_num_env_steps=512,
-        batch_size=256, update_step_num_repetitions=2, test_collector=None, test_in_training=False,
-        logger=logger, show_progress=False, verbose=False))
+    algo.run_training(
+        OnPolicyTrainerParams(
+            training_collector=collector,
+            max_epochs=1,
+            epoch_num_steps=steps,
+            collection_step_num_env_steps=512,
+            batch_size=256,
+            update_step_num_repetitions=2,
+            test_collector=None,
+            test_in_training=False,
+            logger=logger,
+            show_progress=False,
+            verbose=False,
+        )
+    )
     return {"losses": logger.losses, "episodes": episodes, "steps": steps}
 
 

@@ -21,19 +21,40 @@ from __future__ import annotations
 from typing import Any
 
 from formation_env.config import FormationConfig
-from formation_env.scenarios import make_config
 from formation_env.env import FormationParallelEnv
-from formation_env.scenarios import scenario_names
-from formation_env.validation import (ActionError, ActionTypeError, ConfigError, ConfigTypeError, InputError,
-                                      ResetNeeded, SeedError, SeedTypeError)
+from formation_env.scenarios import make_config, scenario_names
+from formation_env.validation import (
+    ActionError,
+    ActionTypeError,
+    ConfigError,
+    ConfigTypeError,
+    InputError,
+    ResetNeeded,
+    SeedError,
+    SeedTypeError,
+)
 from formation_env.vector import register as _register_gymnasium
 
 _register_gymnasium()
 
 __version__ = "0.2.0"  # the package version: pyproject.toml reads it from here
-__all__ = ["ActionError", "ActionTypeError", "ConfigError", "ConfigTypeError", "FormationConfig",
-           "FormationParallelEnv", "InputError", "ResetNeeded", "SeedError", "SeedTypeError", "env", "make_config",
-           "parallel_env", "raw_env", "scenario_names"]
+__all__ = [
+    "ActionError",
+    "ActionTypeError",
+    "ConfigError",
+    "ConfigTypeError",
+    "FormationConfig",
+    "FormationParallelEnv",
+    "InputError",
+    "ResetNeeded",
+    "SeedError",
+    "SeedTypeError",
+    "env",
+    "make_config",
+    "parallel_env",
+    "raw_env",
+    "scenario_names",
+]
 
 raw_env = FormationParallelEnv
 

@@ -97,8 +97,11 @@ class ThrustTorqueAction(ActionType):
     def command(self, config: Any) -> Command:
         half = 0.5 * config.limits.max_thrust(config.quad)
         lim = config.limits
-        return Command(THRUST_TORQUE, np.array([half, lim.max_torque_xy, lim.max_torque_xy, lim.max_torque_z]),
-                       np.array([half, 0.0, 0.0, 0.0]))
+        return Command(
+            THRUST_TORQUE,
+            np.array([half, lim.max_torque_xy, lim.max_torque_xy, lim.max_torque_z]),
+            np.array([half, 0.0, 0.0, 0.0]),
+        )
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
         """The PD cascade (evaluated once per agent step) on the observed state, the quadrotor at
@@ -112,8 +115,15 @@ class ThrustTorqueAction(ActionType):
         target[..., 2] += state[..., Z]
         u = pd_control(state, target, config.gains, config.limits, config.quad)
         lim = config.limits  # the inverse of command(): u1 = (a0 + 1) u1_max / 2, the torques a * max
-        a = np.stack([2.0 * u[..., 0] / lim.max_thrust(config.quad) - 1.0, u[..., 1] / lim.max_torque_xy,
-                      u[..., 2] / lim.max_torque_xy, u[..., 3] / lim.max_torque_z], axis=-1)
+        a = np.stack(
+            [
+                2.0 * u[..., 0] / lim.max_thrust(config.quad) - 1.0,
+                u[..., 1] / lim.max_torque_xy,
+                u[..., 2] / lim.max_torque_xy,
+                u[..., 3] / lim.max_torque_z,
+            ],
+            axis=-1,
+        )
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
@@ -130,8 +140,7 @@ class ResidualCache:
     present: NDArray[np.bool_]
 
     def store(self, envs: Any, base: NDArray, acts: NDArray, reps: tuple) -> None:
-        for cached, new in zip((self.base, self.acts, self.repulsors, self.radii, self.present),
-                               (base, acts, *reps)):
+        for cached, new in zip((self.base, self.acts, self.repulsors, self.radii, self.present), (base, acts, *reps)):
             cached[envs] = new
 
 
@@ -155,8 +164,13 @@ class APFResidualAction(ActionType):
 
     def new_cache(self, num_envs: int, num_agents: int, layout: ObservationLayout) -> ResidualCache:
         b, n, r = num_envs, num_agents, layout.num_neighbors + layout.num_obstacles
-        return ResidualCache(np.zeros((b, n, 3)), np.zeros((b, n), dtype=bool), np.zeros((b, n, r, 2)),
-                             np.zeros((b, n, r)), np.zeros((b, n, r), dtype=bool))
+        return ResidualCache(
+            np.zeros((b, n, 3)),
+            np.zeros((b, n), dtype=bool),
+            np.zeros((b, n, r, 2)),
+            np.zeros((b, n, r)),
+            np.zeros((b, n, r), dtype=bool),
+        )
 
     def observed(self, obs: NDArray[np.float32], cache: ResidualCache | None, envs: Any, config: Any) -> None:
         """The base setpoint and the gate of each observation, written into its guidance entries
@@ -185,8 +199,7 @@ class APFResidualAction(ActionType):
         return np.clip((setpoint - base) / _residual_scale(config), -1.0, 1.0).astype(np.float32)
 
 
-ACTION_TYPES: dict[str, ActionType] = {a.name: a for a in (PositionAction(), ThrustTorqueAction(),
-                                                            APFResidualAction())}
+ACTION_TYPES: dict[str, ActionType] = {a.name: a for a in (PositionAction(), ThrustTorqueAction(), APFResidualAction())}
 
 
 def action_type(name: str) -> ActionType:

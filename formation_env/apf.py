@@ -71,7 +71,10 @@ def clearance(points: ArrayLike, repulsors: ArrayLike, radii: ArrayLike, mask: A
     """Least surface distance (..., P) in m from ``points`` (..., P, 2) to the present repulsors (+inf if none)."""
     p = np.asarray(points, dtype=np.float64)
     c = np.asarray(repulsors, dtype=np.float64)
-    d = np.linalg.norm(p[..., :, None, :] - c[..., None, :, :], axis=-1) - np.asarray(radii, dtype=np.float64)[..., None, :]
+    d = (
+        np.linalg.norm(p[..., :, None, :] - c[..., None, :, :], axis=-1)
+        - np.asarray(radii, dtype=np.float64)[..., None, :]
+    )
     return np.where(np.asarray(mask, dtype=bool)[..., None, :], d, np.inf).min(axis=-1, initial=np.inf)
 
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -94,8 +95,12 @@ class FormationConfig:
     @functools.cached_property
     def observation_layout(self) -> ObservationLayout:
         """Where each quantity sits in an agent's observation (guidance entries for apf_residual)."""
-        return ObservationLayout(self.neighbors_observed, int(self.num_obstacles_observed), self.sensing_radius,
-                                 guidance=self.action.observes_guidance)
+        return ObservationLayout(
+            self.neighbors_observed,
+            int(self.num_obstacles_observed),
+            self.sensing_radius,
+            guidance=self.action.observes_guidance,
+        )
 
     @property
     def path(self) -> LeaderPath:
@@ -144,7 +149,7 @@ class FormationConfig:
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self) -> "FormationConfig":
+    def validate(self) -> FormationConfig:
         """Check every field and their consistency (done at construction); raise ConfigError
         (a ValueError; ConfigTypeError, also a TypeError, for a wrong type) naming the field, its
         value and what is valid. Numpy scalars are normalised to Python numbers."""
@@ -153,8 +158,14 @@ class FormationConfig:
         return self
 
 
-_NESTED = (("reward", RewardWeights), ("bounds", Bounds), ("quad", QuadParams), ("gains", Gains),
-           ("limits", Limits), ("apf", APFParams))
+_NESTED = (
+    ("reward", RewardWeights),
+    ("bounds", Bounds),
+    ("quad", QuadParams),
+    ("gains", Gains),
+    ("limits", Limits),
+    ("apf", APFParams),
+)
 
 
 def _nested(key: str, cls: type, value: Any) -> Any:
@@ -175,13 +186,16 @@ def _nested(key: str, cls: type, value: Any) -> Any:
 
 def _check_fields(c: FormationConfig) -> None:
     """Each field on its own: type, range, finiteness, shape (normalised in place)."""
+
     def put(name: str, value: Any) -> None:
         object.__setattr__(c, name, value)
 
     if not isinstance(c.scenario, str):
         raise ConfigTypeError(f"scenario must be a str (a name), got {c.scenario!r}")
-    put("num_agents", V.integer("num_agents", c.num_agents, 1, V.MAX_AGENTS,
-                                what=f"a positive integer (at most {V.MAX_AGENTS})"))
+    put(
+        "num_agents",
+        V.integer("num_agents", c.num_agents, 1, V.MAX_AGENTS, what=f"a positive integer (at most {V.MAX_AGENTS})"),
+    )
     n = c.num_agents
     for name in ("formation_spacing", "quad_radius", "sensing_radius", "altitude", "success_tolerance"):
         put(name, V.positive(name, getattr(c, name)))
@@ -194,8 +208,10 @@ def _check_fields(c: FormationConfig) -> None:
     if c.leader_speed is not None:
         put("leader_speed", V.positive("leader_speed", c.leader_speed))
     if c.num_neighbors is not None:
-        put("num_neighbors", V.integer("num_neighbors", c.num_neighbors, 0, n - 1,
-                                       what=f"in [0, {n - 1}] (an integer or None)"))
+        put(
+            "num_neighbors",
+            V.integer("num_neighbors", c.num_neighbors, 0, n - 1, what=f"in [0, {n - 1}] (an integer or None)"),
+        )
     put("num_obstacles_observed", V.integer("num_obstacles_observed", c.num_obstacles_observed, 0, V.MAX_OBSERVED))
     if c.max_obstacles is not None:
         put("max_obstacles", V.integer("max_obstacles", c.max_obstacles, 0, V.MAX_OBSTACLES))
@@ -204,8 +220,7 @@ def _check_fields(c: FormationConfig) -> None:
     V.choice("residual_gate", c.residual_gate, RESIDUAL_GATES)
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
     for name in ("position_range", "residual_range"):
-        put(name, V.pair(name, getattr(c, name), 0.0, low_open=True,
-                         what="two positive finite numbers (xy, z) in m"))
+        put(name, V.pair(name, getattr(c, name), 0.0, low_open=True, what="two positive finite numbers (xy, z) in m"))
     for name in ("formation", "start"):
         v = getattr(c, name)
         if not isinstance(v, str):
@@ -216,8 +231,9 @@ def _check_fields(c: FormationConfig) -> None:
     if isinstance(c.formation, str):
         V.choice("formation", c.formation, list(FORMATIONS))
     if not callable(c.obstacles):
-        obs = V.real_array("obstacles", c.obstacles, 3, what="an (M, 3) array of (x, y, radius) rows in m, "
-                           "or a callable rng -> (M, 3)")
+        obs = V.real_array(
+            "obstacles", c.obstacles, 3, what="an (M, 3) array of (x, y, radius) rows in m, or a callable rng -> (M, 3)"
+        )
         if len(obs) > V.MAX_OBSTACLES:
             raise ConfigError(f"obstacles: {len(obs)} cylinders, more than {V.MAX_OBSTACLES}")
         if np.any(obs[:, 2] <= 0):
@@ -239,16 +255,20 @@ def _check_consistency(c: FormationConfig) -> None:
     dt = c.agent_dt
     ratio = dt / c.sim_dt
     if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
-        raise ConfigError(f"ctrl_dt ({dt} s) must be a whole multiple of sim_dt ({c.sim_dt} s); "
-                          f"it is {ratio:.6g} times it")
+        raise ConfigError(
+            f"ctrl_dt ({dt} s) must be a whole multiple of sim_dt ({c.sim_dt} s); it is {ratio:.6g} times it"
+        )
     if c.substeps > V.MAX_SUBSTEPS:
-        raise ConfigError(f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most "
-                          f"{V.MAX_SUBSTEPS}")
+        raise ConfigError(
+            f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most {V.MAX_SUBSTEPS}"
+        )
     if c.max_steps < 1:
         raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step (ctrl_dt {dt} s)")
     if c.max_steps > V.MAX_EPISODE_STEPS:
-        raise ConfigError(f"episode_seconds={c.episode_seconds:g} makes {c.max_steps} agent steps of ctrl_dt={dt:g} s per "
-                          f"episode; valid: at most {V.MAX_EPISODE_STEPS} (the episode's tables must fit in memory)")
+        raise ConfigError(
+            f"episode_seconds={c.episode_seconds:g} makes {c.max_steps} agent steps of ctrl_dt={dt:g} s per "
+            f"episode; valid: at most {V.MAX_EPISODE_STEPS} (the episode's tables must fit in memory)"
+        )
     try:
         path = c.path
         offsets = c.offsets()
@@ -260,28 +280,41 @@ def _check_consistency(c: FormationConfig) -> None:
     if n > 1:
         d = np.linalg.norm(offsets[:, None, :2] - offsets[None, :, :2], axis=-1) + np.eye(n) * 1e9
         if d.min() < 2 * c.quad_radius:
-            raise ConfigError(f"formation slots are {d.min():.3f} m apart, closer than two quadrotor radii "
-                              f"({2 * c.quad_radius} m); valid: formation and formation_spacing whose slots are at "
-                              f"least 2 quad_radius apart")
+            raise ConfigError(
+                f"formation slots are {d.min():.3f} m apart, closer than two quadrotor radii "
+                f"({2 * c.quad_radius} m); valid: formation and formation_spacing whose slots are at "
+                f"least 2 quad_radius apart"
+            )
     start = c.start_positions()
     if c.altitude <= c.bounds.z[0] or c.altitude >= c.bounds.z[1]:
         raise ConfigError(f"altitude {c.altitude} m is outside the bounds' z range {c.bounds.z}")
     corners = start[:, None, :] + np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * c.start_noise
     if not np.all(c.bounds.contains(corners)):
         i = int(np.flatnonzero(~np.all(c.bounds.contains(corners), axis=1))[0])
-        raise ConfigError(f"start position of quad_{i} {tuple(start[i].tolist())} with start_noise={c.start_noise} m "
-                          f"is not inside the bounds {c.bounds}; valid: start positions (start, start_offset) within "
-                          f"the bounds by at least start_noise in x and y")
+        raise ConfigError(
+            f"start position of quad_{i} {tuple(start[i].tolist())} with start_noise={c.start_noise} m "
+            f"is not inside the bounds {c.bounds}; valid: start positions (start, start_offset) within "
+            f"the bounds by at least start_noise in x and y"
+        )
     if n > 1:
         ds = np.linalg.norm(start[:, None, :2] - start[None, :, :2], axis=-1) + np.eye(n) * 1e9
         if ds.min() < 2 * (c.quad_radius + c.start_noise):
-            raise ConfigError(f"start positions are {ds.min():.3f} m apart: they may touch after the "
-                              f"start_noise of {c.start_noise} m; valid: start positions (start, formation_spacing) "
-                              f"at least 2 (quad_radius + start_noise) apart")
+            raise ConfigError(
+                f"start positions are {ds.min():.3f} m apart: they may touch after the "
+                f"start_noise of {c.start_noise} m; valid: start positions (start, formation_spacing) "
+                f"at least 2 (quad_radius + start_noise) apart"
+            )
     if not callable(c.obstacles):
         _check_static_obstacles(c, start, destination_slots(c))
-    V.check_dynamics(c.quad.mass, (c.quad.ixx, c.quad.iyy, c.quad.izz), c.quad.g, dataclasses.asdict(c.gains),
-                     c.limits.max_torque_xy, c.limits.max_torque_z, c.sim_dt)
+    V.check_dynamics(
+        c.quad.mass,
+        (c.quad.ixx, c.quad.iyy, c.quad.izz),
+        c.quad.g,
+        dataclasses.asdict(c.gains),
+        c.limits.max_torque_xy,
+        c.limits.max_torque_z,
+        c.sim_dt,
+    )
 
 
 def _check_path(c: FormationConfig, path: LeaderPath) -> None:
@@ -293,12 +326,16 @@ def _check_path(c: FormationConfig, path: LeaderPath) -> None:
         raise ConfigError(f"leader_path {c.leader_path!r} cannot be sampled: {type(e).__name__}: {e}") from None
     pos, vel = np.asarray(pos), np.asarray(vel)
     if pos.shape != (2, 2) or vel.shape != (2, 2) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
-        raise ConfigError(f"leader_path {c.leader_path!r} must give finite (x, y) positions and velocities, got "
-                          f"{pos.tolist()} and {vel.tolist()} at t = {t.tolist()} s")
+        raise ConfigError(
+            f"leader_path {c.leader_path!r} must give finite (x, y) positions and velocities, got "
+            f"{pos.tolist()} and {vel.tolist()} at t = {t.tolist()} s"
+        )
     d = path.duration
     if not (d == np.inf or (np.isfinite(d) and 0 <= d <= V.MAX_MAGNITUDE)):
-        raise ConfigError(f"leader_path {c.leader_path!r} with leader_speed={c.leader_speed!r} takes {d:g} s to its "
-                          f"destination; valid: at most {V.MAX_MAGNITUDE:g} s (or a closed path)")
+        raise ConfigError(
+            f"leader_path {c.leader_path!r} with leader_speed={c.leader_speed!r} takes {d:g} s to its "
+            f"destination; valid: at most {V.MAX_MAGNITUDE:g} s (or a closed path)"
+        )
     if np.abs(pos).max() > V.MAX_MAGNITUDE or np.abs(vel).max() > V.MAX_MAGNITUDE:
         raise ConfigError(f"leader_path {c.leader_path!r} (with leader_speed) leaves +-{V.MAX_MAGNITUDE:g} m or m/s")
 
@@ -319,17 +356,21 @@ def _check_static_obstacles(c: FormationConfig, start: NDArray, dest: NDArray | 
     bad = np.argwhere(clear < c.quad_radius + c.start_noise)
     if len(bad):
         i, j = bad[0]
-        raise ConfigError(f"obstacle {j} {tuple(obs[j])} overlaps the start position of quad_{i} "
-                          f"{tuple(start[i, :2])} (with quad_radius and start_noise); valid: obstacles whose surfaces "
-                          f"are at least quad_radius + start_noise from every start position (start, start_offset)")
+        raise ConfigError(
+            f"obstacle {j} {tuple(obs[j])} overlaps the start position of quad_{i} "
+            f"{tuple(start[i, :2])} (with quad_radius and start_noise); valid: obstacles whose surfaces "
+            f"are at least quad_radius + start_noise from every start position (start, start_offset)"
+        )
     if dest is not None:
         clear = np.linalg.norm(dest[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
         bad = np.argwhere(clear < c.quad_radius)
         if len(bad):
             i, j = bad[0]
-            raise ConfigError(f"obstacles[{j}] = {tuple(obs[j])} covers the destination slot of quad_{i} "
-                              f"{tuple(np.round(dest[i], 6).tolist())} (the slot where the leader stops); valid: "
-                              f"surfaces at least quad_radius={c.quad_radius} m from every destination slot")
+            raise ConfigError(
+                f"obstacles[{j}] = {tuple(obs[j])} covers the destination slot of quad_{i} "
+                f"{tuple(np.round(dest[i], 6).tolist())} (the slot where the leader stops); valid: "
+                f"surfaces at least quad_radius={c.quad_radius} m from every destination slot"
+            )
 
 
 def _fields() -> list[str]:

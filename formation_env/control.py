@@ -47,8 +47,18 @@ from formation_env.validation import MAX_THRUST_TO_WEIGHT, ConfigError, non_nega
 
 # Order of the compiled gain and limit vectors.
 GAIN_NAMES = (
-    "kp_x", "kd_x", "kp_y", "kd_y", "kp_z", "kd_z",
-    "kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_psi", "kd_psi",
+    "kp_x",
+    "kd_x",
+    "kp_y",
+    "kd_y",
+    "kp_z",
+    "kd_z",
+    "kp_phi",
+    "kd_phi",
+    "kp_theta",
+    "kd_theta",
+    "kp_psi",
+    "kd_psi",
 )
 SETPOINT_DIM = 7  # x_d, y_d, z_d, vx_d, vy_d, vz_d, psi_d (earth frame)
 
@@ -64,7 +74,7 @@ def pole_placement_gains(
     wn_att: float = 16.0,
     wn_yaw: float = 8.0,
     zeta: float = 0.9,
-) -> "Gains":
+) -> Gains:
     """Gains that put each loop's linearised poles at natural frequency ``wn`` (rad/s), damping ``zeta``."""
     kp_xy, kd_xy = _pd_pair(1.0 / params.g, wn_xy, zeta)
     kp_z, kd_z = _pd_pair(1.0, wn_z, zeta)
@@ -117,8 +127,10 @@ class Limits:
         if not self.max_tilt < np.pi / 2:
             raise ConfigError(f"Limits.max_tilt must be below pi/2 rad, got {self.max_tilt}")
         if not 1.0 < self.thrust_to_weight <= MAX_THRUST_TO_WEIGHT:
-            raise ConfigError(f"Limits.thrust_to_weight must exceed 1 to hover and be at most {MAX_THRUST_TO_WEIGHT:g}, "
-                              f"got {self.thrust_to_weight}")
+            raise ConfigError(
+                f"Limits.thrust_to_weight must exceed 1 to hover and be at most {MAX_THRUST_TO_WEIGHT:g}, "
+                f"got {self.thrust_to_weight}"
+            )
         if self.min_tilt_cos > 1.0:
             raise ConfigError(f"Limits.min_tilt_cos must be in (0, 1], got {self.min_tilt_cos}")
 
@@ -133,8 +145,7 @@ class Limits:
         )
 
 
-def pd_law(x, y, z, vx, vy, vz, phi, theta, psi, phid, thetad, psid,
-           xd, yd, zd, vxd, vyd, vzd, psi_d, k, lim, m, g):
+def pd_law(x, y, z, vx, vy, vz, phi, theta, psi, phid, thetad, psid, xd, yd, zd, vxd, vyd, vzd, psi_d, k, lim, m, g):
     """Eqs. 7-16 (corrected), elementwise. ``k``: gains in GAIN_NAMES order; ``lim``: Limits.as_array.
 
     Returns ``(u1, u2, u3, u4)``, saturated.

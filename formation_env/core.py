@@ -10,8 +10,8 @@ and a mask, each from its own random generator.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,8 +50,17 @@ from formation_env.rewards import TERMS, weights_array
 from formation_env.simulate import observe, sensor_of
 
 METRICS = (
-    "success", "obstacle_collisions", "agents_collided", "inter_agent_collisions", "crashes",
-    "formation_rmse", "final_formation_error", "min_obstacle_clearance", "time_to_goal", "return", "length",
+    "success",
+    "obstacle_collisions",
+    "agents_collided",
+    "inter_agent_collisions",
+    "crashes",
+    "formation_rmse",
+    "final_formation_error",
+    "min_obstacle_clearance",
+    "time_to_goal",
+    "return",
+    "length",
 )
 
 
@@ -123,8 +132,14 @@ class FormationCore:
         self._vehicle = Vehicle(c.quad.as_array(), c.gains.as_array(), c.limits.as_array(c.quad))
         self._command = self.action.command(c)
         self._sensor = sensor_of(self.layout, c.altitude)
-        self._rules = Rules(c.bounds.as_array(), weights_array(c.reward), float(c.agent_dt), float(c.success_tolerance),
-                            int(self.max_steps), goal_step)
+        self._rules = Rules(
+            c.bounds.as_array(),
+            weights_array(c.reward),
+            float(c.agent_dt),
+            float(c.success_tolerance),
+            int(self.max_steps),
+            goal_step,
+        )
         self._nearest = nearest_scratch(b * n, self.layout.num_neighbors, self.layout.num_obstacles)
         self._min_clearance, self._min_z = np.empty(b * n), np.empty(b * n)
         self._action_cache = self.action.new_cache(b, n, self.layout)
@@ -146,8 +161,9 @@ class FormationCore:
         return pos, vel
 
     # ------------------------------------------------------------------- reset
-    def reset(self, mask: NDArray | None = None, seeds: Sequence[int | None] | None = None,
-              in_place: bool = False) -> NDArray[np.float32]:
+    def reset(
+        self, mask: NDArray | None = None, seeds: Sequence[int | None] | None = None, in_place: bool = False
+    ) -> NDArray[np.float32]:
         """Start a new episode in the environments where ``mask`` (B,) holds (default: all).
 
         ``seeds`` (one per environment of the batch, or per masked one) reseeds their generators;
@@ -178,9 +194,14 @@ class FormationCore:
                 rng = self.rngs[e] = np.random.default_rng(seed)
             noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
             if callable(c.obstacles):  # every generated layout checked, on the starts it flies from
-                gen = V.check_layout(c.obstacles(rng), self.obstacles.shape[1], self.start[:, :2] + noise[k],
-                                     self._destinations, c.quad_radius,
-                                     f"scenario {c.scenario!r} (environment {e}, seed {seed!r})")
+                gen = V.check_layout(
+                    c.obstacles(rng),
+                    self.obstacles.shape[1],
+                    self.start[:, :2] + noise[k],
+                    self._destinations,
+                    c.quad_radius,
+                    f"scenario {c.scenario!r} (environment {e}, seed {seed!r})",
+                )
                 self.obstacles[e] = 0.0
                 self.obstacles[e, : len(gen)] = gen
                 self.obstacle_mask[e] = False
@@ -220,8 +241,17 @@ class FormationCore:
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
-        return observe(self.layout, self.state[envs], sensed, self._leader_table[self.steps[envs]], self.offsets,
-                       self.config.altitude, self.obstacles[envs], self.obstacle_mask[envs], self.config.quad_radius)
+        return observe(
+            self.layout,
+            self.state[envs],
+            sensed,
+            self._leader_table[self.steps[envs]],
+            self.offsets,
+            self.config.altitude,
+            self.obstacles[envs],
+            self.obstacle_mask[envs],
+            self.config.quad_radius,
+        )
 
     # -------------------------------------------------------------------- step
     def step(self, actions: NDArray) -> StepResult:
@@ -235,29 +265,67 @@ class FormationCore:
         flat_active = active.reshape(-1)
         state = self.state.reshape(b * n, STATE_DIM)
         world = World(n, self.obstacles, self.obstacle_mask, float(c.quad_radius))
-        min_clear, min_z = kernels.advance(state, kernel_actions, self._command, flat_active, world, self._vehicle,
-                                           c.sim_dt, c.substeps, self._min_clearance, self._min_z)
+        min_clear, min_z = kernels.advance(
+            state,
+            kernel_actions,
+            self._command,
+            flat_active,
+            world,
+            self._vehicle,
+            c.sim_dt,
+            c.substeps,
+            self._min_clearance,
+            self._min_z,
+        )
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
         # time to goal) in one compiled pass.
         out, env_flags = kernels.assess(
-            state, flat_active, np.ascontiguousarray(actions).reshape(b * n, -1), min_clear, min_z,
-            Formation(self._leader_table[self.steps], self._offsets_xy), world, self._sensor, self._rules,
-            self._episode(), self._nearest)
+            state,
+            flat_active,
+            np.ascontiguousarray(actions).reshape(b * n, -1),
+            min_clear,
+            min_z,
+            Formation(self._leader_table[self.steps], self._offsets_xy),
+            world,
+            self._sensor,
+            self._rules,
+            self._episode(),
+            self._nearest,
+        )
         obs = out.obs.reshape(b, n, -1)
         self.action.observed(obs, self._action_cache, slice(None), c)
         self._obs = obs
         real = out.real.reshape(REAL_ROWS, b, n)
         events = out.events.reshape(EVENT_ROWS, b, n)
-        return StepResult(obs, real[REAL_REWARD], dict(zip(TERMS, real[REAL_TERMS:])), events[EVENT_TERMINATED],
-                          env_flags[ENV_TRUNCATED], active, env_flags[ENV_DONE], real[REAL_SLOT_ERROR],
-                          real[REAL_CLEARANCE], events[EVENT_OBSTACLE], events[EVENT_AGENT], events[EVENT_CRASH],
-                          events[EVENT_OUT_OF_BOUNDS], real, events)
+        return StepResult(
+            obs,
+            real[REAL_REWARD],
+            dict(zip(TERMS, real[REAL_TERMS:])),
+            events[EVENT_TERMINATED],
+            env_flags[ENV_TRUNCATED],
+            active,
+            env_flags[ENV_DONE],
+            real[REAL_SLOT_ERROR],
+            real[REAL_CLEARANCE],
+            events[EVENT_OBSTACLE],
+            events[EVENT_AGENT],
+            events[EVENT_CRASH],
+            events[EVENT_OUT_OF_BOUNDS],
+            real,
+            events,
+        )
 
     def _episode(self) -> Episode:
         """The episode's bookkeeping as the compiled step updates it: views of the core's arrays."""
-        return Episode(self.alive.reshape(-1), self._flags.reshape(-1), self._last_err.reshape(-1), self._acc,
-                       self.steps, self._goal_time)
+        return Episode(
+            self.alive.reshape(-1),
+            self._flags.reshape(-1),
+            self._last_err.reshape(-1),
+            self._acc,
+            self.steps,
+            self._goal_time,
+        )
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:
@@ -305,7 +373,9 @@ class FormationCore:
         s = np.where(self.alive[..., None], self.state, 0.0).reshape(self.num_envs, -1)
         obst = np.concatenate([self.obstacles, self.obstacle_mask[..., None]], axis=-1).reshape(self.num_envs, -1)
         frac = (self.steps / self.max_steps)[:, None]
-        return np.clip(np.concatenate([s, self.alive.astype(float), lead, frac, obst], axis=-1), -1e4, 1e4).astype(np.float32)
+        return np.clip(np.concatenate([s, self.alive.astype(float), lead, frac, obst], axis=-1), -1e4, 1e4).astype(
+            np.float32
+        )
 
     @property
     def state_dim(self) -> int:

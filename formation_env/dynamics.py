@@ -38,7 +38,18 @@ VEL = slice(3, 6)
 ATT = slice(6, 9)
 RATES = slice(9, 12)
 STATE_NAMES = (
-    "x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot",
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "phi",
+    "theta",
+    "psi",
+    "phi_dot",
+    "theta_dot",
+    "psi_dot",
 )
 
 
@@ -58,8 +69,10 @@ class QuadParams:
         # Principal moments of any rigid body obey the triangle inequality (equality: a flat body).
         i = sorted((self.ixx, self.iyy, self.izz))
         if i[0] + i[1] < i[2] * (1 - 1e-9):
-            raise ConfigError(f"QuadParams inertias ixx={self.ixx:g}, iyy={self.iyy:g}, izz={self.izz:g} kg m^2 are "
-                              "not those of a rigid body; valid: each at most the sum of the other two")
+            raise ConfigError(
+                f"QuadParams inertias ixx={self.ixx:g}, iyy={self.iyy:g}, izz={self.izz:g} kg m^2 are "
+                "not those of a rigid body; valid: each at most the sum of the other two"
+            )
 
     @property
     def hover_thrust(self) -> float:
@@ -73,10 +86,22 @@ class QuadParams:
 
 # sin and cos on [-pi/4, pi/4] (Cephes' minimax coefficients, highest power first) and pi/2 in
 # three parts for the argument reduction (exact products with any |q| < 2^26).
-_S0, _S1, _S2, _S3, _S4, _S5 = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6,
-                                -1.98412698295895385996e-4, 8.33333333332211858878e-3, -1.66666666666666307295e-1)
-_C0, _C1, _C2, _C3, _C4, _C5 = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7,
-                                2.48015872888517045348e-5, -1.38888888888730564116e-3, 4.16666666666665929218e-2)
+_S0, _S1, _S2, _S3, _S4, _S5 = (
+    1.58962301576546568060e-10,
+    -2.50507477628578072866e-8,
+    2.75573136213857245213e-6,
+    -1.98412698295895385996e-4,
+    8.33333333332211858878e-3,
+    -1.66666666666666307295e-1,
+)
+_C0, _C1, _C2, _C3, _C4, _C5 = (
+    -1.13585365213876817300e-11,
+    2.08757008419747316778e-9,
+    -2.75573141792967388112e-7,
+    2.48015872888517045348e-5,
+    -1.38888888888730564116e-3,
+    4.16666666666665929218e-2,
+)
 _PIO2 = (1.57079625129699707031e0, 7.54978941586159635335e-8, 5.39030285815811905290e-15)
 
 
@@ -140,9 +165,21 @@ def derivative(state: ArrayLike, u: ArrayLike, params: QuadParams = QuadParams()
     """Time derivative of the state, eqs. 1-6. ``state`` (..., 12), ``u`` (..., 4) -> (..., 12)."""
     s, w = check_state_and_input(state, u)
     acc = accelerations(
-        s[..., PHI], s[..., THETA], s[..., PSI], s[..., PHI_DOT], s[..., THETA_DOT], s[..., PSI_DOT],
-        w[..., U1], w[..., U2], w[..., U3], w[..., U4],
-        params.mass, params.ixx, params.iyy, params.izz, params.g,
+        s[..., PHI],
+        s[..., THETA],
+        s[..., PSI],
+        s[..., PHI_DOT],
+        s[..., THETA_DOT],
+        s[..., PSI_DOT],
+        w[..., U1],
+        w[..., U2],
+        w[..., U3],
+        w[..., U4],
+        params.mass,
+        params.ixx,
+        params.iyy,
+        params.izz,
+        params.g,
     )
     shape = np.broadcast_shapes(s.shape, w.shape[:-1] + (STATE_DIM,))
     out = np.empty(shape, dtype=np.float64)

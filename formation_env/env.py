@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -12,11 +11,11 @@ from pettingzoo import ParallelEnv
 
 from formation_env import validation as V
 from formation_env.config import FormationConfig, to_dict
-from formation_env.scenarios import make_config
 from formation_env.core import FormationCore
 from formation_env.infos import EPISODE_KEY, start_measures
 from formation_env.render import RenderMixin, RenderOptions, as_render_options
 from formation_env.rewards import TERMS
+from formation_env.scenarios import make_config
 
 RENDER_MODES = ("human", "rgb_array")
 # "dynamic": PettingZoo's convention, an agent leaves env.agents when its episode ends; "fixed":
@@ -177,11 +176,16 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     already ended are ignored (not checked).
     """
 
-    metadata = {"render_modes": list(RENDER_MODES), "name": "formation_v0", "is_parallelizable": True,
-                "render_fps": 10}
+    metadata = {"render_modes": list(RENDER_MODES), "name": "formation_v0", "is_parallelizable": True, "render_fps": 10}
 
-    def __init__(self, scenario: str | None = None, render_mode: str | None = None,
-                 render_options: RenderOptions | dict | None = None, agent_set: str = "dynamic", **overrides: Any):
+    def __init__(
+        self,
+        scenario: str | None = None,
+        render_mode: str | None = None,
+        render_options: RenderOptions | dict | None = None,
+        agent_set: str = "dynamic",
+        **overrides: Any,
+    ):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {list(RENDER_MODES)} or None")
         if agent_set not in AGENT_SETS:
@@ -198,8 +202,9 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         low, high = self.layout.bounds()
         self._observation_spaces = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
-        self._action_spaces = {a: spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32)
-                               for a in self.possible_agents}
+        self._action_spaces = {
+            a: spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32) for a in self.possible_agents
+        }
         self.state_space = spaces.Box(-1e4, 1e4, (self.core.state_dim,), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self._trail: list[NDArray] = []
@@ -230,8 +235,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         if self.render_mode == "human":
             self.render()
         slot_error, clearance = (v[0].tolist() for v in start_measures(self.core, [0]))
-        return ({a: obs[i] for i, a in enumerate(self.agents)},
-                {a: _placeholder_info(slot_error[i], clearance[i], True) for i, a in enumerate(self.agents)})
+        return (
+            {a: obs[i] for i, a in enumerate(self.agents)},
+            {a: _placeholder_info(slot_error[i], clearance[i], True) for i, a in enumerate(self.agents)},
+        )
 
     # -------------------------------------------------------------------- step
     def step(self, actions: dict[str, Any]):
@@ -255,8 +262,11 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         if not np.isfinite(batch).all():  # name the agent
             for a in flying:
                 if not np.isfinite(batch[0, self._index[a]]).all():
-                    raise V.ActionError(f"action for {a} contains NaN or infinite values: "
-                                        f"{batch[0, self._index[a]].tolist()}", 0, self._index[a])
+                    raise V.ActionError(
+                        f"action for {a} contains NaN or infinite values: {batch[0, self._index[a]].tolist()}",
+                        0,
+                        self._index[a],
+                    )
         r = self.core.step(batch)
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}

@@ -7,8 +7,9 @@ a batch of environments, each at its own time, costs one call.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, Sequence, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -127,23 +128,27 @@ class Circle:
         return self.position(t), self.velocity(t)
 
 
-def make_path(spec: "LeaderPath | str | Sequence[Sequence[float]]", speed: float | None = None) -> LeaderPath:
+def make_path(spec: LeaderPath | str | Sequence[Sequence[float]], speed: float | None = None) -> LeaderPath:
     """A path from a LeaderPath, a preset name (``"line"``, ``"circle"``) or a list of waypoints."""
     if isinstance(spec, LeaderPath):
         return spec
     kw: dict[str, Any] = {} if speed is None else {"speed": speed}
     if isinstance(spec, str):
-        presets: dict[str, Callable[[], LeaderPath]] = {"line": lambda: Polyline(((0.0, 0.0), (12.0, 0.0)), **kw),
-                   "circle": lambda: Circle(**kw),
-                   "zigzag": lambda: Polyline(((0.0, 0.0), (4.0, 2.0), (8.0, -2.0), (12.0, 0.0)), **kw)}
+        presets: dict[str, Callable[[], LeaderPath]] = {
+            "line": lambda: Polyline(((0.0, 0.0), (12.0, 0.0)), **kw),
+            "circle": lambda: Circle(**kw),
+            "zigzag": lambda: Polyline(((0.0, 0.0), (4.0, 2.0), (8.0, -2.0), (12.0, 0.0)), **kw),
+        }
         if spec not in presets:
-            raise ValueError(f"unknown leader_path {spec!r}; valid names: {sorted(presets)}, "
-                             "or a list of (x, y) waypoints, or a LeaderPath object")
+            raise ValueError(
+                f"unknown leader_path {spec!r}; valid names: {sorted(presets)}, "
+                "or a list of (x, y) waypoints, or a LeaderPath object"
+            )
         return presets[spec]()
     return Polyline(tuple(map(tuple, np.asarray(spec, dtype=np.float64).tolist())), **kw)
 
 
-def formation_offsets(shape: "str | ArrayLike", n: int, spacing: float = 1.5) -> NDArray[np.float64]:
+def formation_offsets(shape: str | ArrayLike, n: int, spacing: float = 1.5) -> NDArray[np.float64]:
     """Slot offsets (n, 2) in m from the virtual leader, earth frame; the leader flies toward +x.
 
     ``shape`` is one of :data:`FORMATIONS` or an explicit (n, 2) array. Named shapes keep

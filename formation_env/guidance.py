@@ -53,8 +53,9 @@ def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float) -> Re
     return rep, radii, mask
 
 
-def safe_setpoint(reps: Repulsors, params: APFParams, proposed: NDArray, fallback: NDArray,
-                  samples: int = 4) -> NDArray[np.float64]:
+def safe_setpoint(
+    reps: Repulsors, params: APFParams, proposed: NDArray, fallback: NDArray, samples: int = 4
+) -> NDArray[np.float64]:
     """``proposed`` setpoints (..., 3) where the straight line to them keeps clear of every sensed
     repulsor (``reps``, from :func:`repulsors`) and they end at least ``params.margin`` from its
     surface (the APF's admissibility); ``fallback`` elsewhere. The line is checked at ``samples``
@@ -64,8 +65,16 @@ def safe_setpoint(reps: Repulsors, params: APFParams, proposed: NDArray, fallbac
     return np.where(ok[..., None], proposed, fallback)
 
 
-def apf_setpoint(obs: NDArray, layout: ObservationLayout, quad_radius: float, params: APFParams,
-                 lead: float, with_active: bool = False, reps: Repulsors | None = None, los: bool = False):
+def apf_setpoint(
+    obs: NDArray,
+    layout: ObservationLayout,
+    quad_radius: float,
+    params: APFParams,
+    lead: float,
+    with_active: bool = False,
+    reps: Repulsors | None = None,
+    los: bool = False,
+):
     """The paper's APF + PD setpoint relative to the quadrotor (..., 3), from its observation;
     with ``los``, kept to a clear line of sight (:func:`line_of_sight`, not the paper's).
 
@@ -110,8 +119,9 @@ def _rings(step: float, ring_points: int) -> NDArray[np.float64]:
     return rings
 
 
-def line_of_sight(setpoint: NDArray, active: NDArray, reps: Repulsors, params: APFParams, samples: int = 8,
-                  ring_points: int = 24) -> NDArray[np.float64]:
+def line_of_sight(
+    setpoint: NDArray, active: NDArray, reps: Repulsors, params: APFParams, samples: int = 8, ring_points: int = 24
+) -> NDArray[np.float64]:
     """The APF setpoints (..., 3) kept to a clear line of sight: not the paper's method.
 
     The AP search admits a point by its own clearance (``params.margin``), so the straight line
@@ -126,14 +136,17 @@ def line_of_sight(setpoint: NDArray, active: NDArray, reps: Repulsors, params: A
     lead = setpoint.shape[:-1]
     out = np.array(setpoint, dtype=np.float64).reshape(-1, 3)
     rep, radii, mask = rep.reshape(len(out), -1, 2), radii.reshape(len(out), -1), mask.reshape(len(out), -1)
-    fix = np.asarray(active).reshape(-1) & (line_clearance(out[:, None, :2], (rep, radii, mask), samples)[:, 0]
-                                            < params.margin)
+    fix = np.asarray(active).reshape(-1) & (
+        line_clearance(out[:, None, :2], (rep, radii, mask), samples)[:, 0] < params.margin
+    )
     if fix.any():
         rows = (rep[fix], radii[fix], mask[fix])
         base = out[fix, :2]
         rings = _rings(params.step, ring_points)
-        cand = np.concatenate([base[:, None, :] * np.array([2 / 3, 1 / 3])[:, None],
-                               np.broadcast_to(rings, (len(base),) + rings.shape)], axis=1)  # (F, C, 2)
+        cand = np.concatenate(
+            [base[:, None, :] * np.array([2 / 3, 1 / 3])[:, None], np.broadcast_to(rings, (len(base),) + rings.shape)],
+            axis=1,
+        )  # (F, C, 2)
         clear = line_clearance(cand, rows, samples)
         ok = clear >= params.margin
         dist = np.where(ok, np.linalg.norm(cand - base[:, None, :], axis=-1), np.inf)
@@ -148,8 +161,9 @@ def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: Rep
     correction acts (...) (``config.residual_gate``: where the AP search runs, or only where it
     has also left the slot target). ``config`` is a :class:`formation_env.config.FormationConfig`."""
     lead = lead_time(config.gains)
-    base, near = apf_setpoint(obs, layout, config.quad_radius, config.apf, lead, True, reps,
-                              los=config.residual_base == "apf_los")
+    base, near = apf_setpoint(
+        obs, layout, config.quad_radius, config.apf, lead, True, reps, los=config.residual_base == "apf_los"
+    )
     if config.residual_gate == "diverted":  # the search picks the target itself exactly when it keeps the course
         near = near & np.any(base[..., :2] != led_target(obs, lead)[..., :2], axis=-1)
     return base, near

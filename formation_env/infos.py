@@ -24,8 +24,9 @@ def start_measures(core: FormationCore, envs: NDArray | list[int]) -> tuple[NDAr
     c = core.config
     pos = core.state[envs, :, 0:3]  # (E, N, 3) m
     lead = core.leader()[envs, 0:2]  # (E, 2) m
-    target = np.concatenate([lead[:, None, :] + core.offsets[None, :, 0:2],
-                             np.full(pos.shape[:2] + (1,), c.altitude)], axis=-1)
+    target = np.concatenate(
+        [lead[:, None, :] + core.offsets[None, :, 0:2], np.full(pos.shape[:2] + (1,), c.altitude)], axis=-1
+    )
     slot_error = np.linalg.norm(target - pos, axis=-1)
     r = c.quad_radius
     clear = np.full(pos.shape[:2], np.inf)
@@ -36,6 +37,8 @@ def start_measures(core: FormationCore, envs: NDArray | list[int]) -> tuple[NDAr
         clear = np.minimum(clear, d.min(axis=-1))
     n = pos.shape[1]
     if n > 1:
-        d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1) + np.where(np.eye(n, dtype=bool), np.inf, 0.0)
+        d = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=-1) + np.where(
+            np.eye(n, dtype=bool), np.inf, 0.0
+        )
         clear = np.minimum(clear, d.min(axis=-1) - 2 * r)
     return slot_error, clear

@@ -110,9 +110,9 @@ class ObservationLayout:
         low = -high
         if self.guidance:
             low[self.guidance_slice.stop - 1] = 0.0
-        low[OWN_DIM + NEIGHBOR_DIM - 1: self.neighbor_slice.stop: NEIGHBOR_DIM] = 0.0
-        low[self.obstacle_slice.start + 2: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
-        low[self.obstacle_slice.start + 3: self.obstacle_slice.stop: OBSTACLE_DIM] = 0.0
+        low[OWN_DIM + NEIGHBOR_DIM - 1 : self.neighbor_slice.stop : NEIGHBOR_DIM] = 0.0
+        low[self.obstacle_slice.start + 2 : self.obstacle_slice.stop : OBSTACLE_DIM] = 0.0
+        low[self.obstacle_slice.start + 3 : self.obstacle_slice.stop : OBSTACLE_DIM] = 0.0
         low[ALTITUDE] = -1.0
         out = np.stack([low, high])
         out.flags.writeable = False

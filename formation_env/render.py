@@ -32,9 +32,10 @@ import dataclasses
 import math
 import os
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,8 +43,16 @@ from numpy.typing import NDArray
 Color = tuple[int, int, int]
 
 PALETTE: tuple[Color, ...] = (
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 )
 
 RESAMPLE_FILTERS = ("lanczos", "box")
@@ -108,14 +117,26 @@ class RenderOptions:
         integer("font_size", 6, 48)
         for name in ("trail_seconds", "velocity_seconds"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not v >= 0 \
-                    or math.isnan(v):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float, np.floating, np.integer))
+                or not v >= 0
+                or math.isnan(v)
+            ):
                 raise bad(name, "a number >= 0 (inf allowed for trail_seconds)")
             if name == "velocity_seconds" and not math.isfinite(v):
                 raise bad(name, "a finite number >= 0")
             object.__setattr__(self, name, float(v))
-        for name in ("side_view", "show_velocity", "show_slots", "show_leader", "show_sensing", "show_metrics",
-                     "show_legend", "show_scale"):
+        for name in (
+            "side_view",
+            "show_velocity",
+            "show_slots",
+            "show_leader",
+            "show_sensing",
+            "show_metrics",
+            "show_legend",
+            "show_scale",
+        ):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise bad(name, "True or False")
         if self.resample not in RESAMPLE_FILTERS:
@@ -129,7 +150,7 @@ class RenderOptions:
             raise bad("palette", "a non-empty sequence of (r, g, b) colours")
         object.__setattr__(self, "palette", tuple(_color(c, f"RenderOptions.palette[{i}]") for i, c in enumerate(pal)))
 
-    def replace(self, **changes: Any) -> "RenderOptions":
+    def replace(self, **changes: Any) -> RenderOptions:
         """A copy with ``changes`` (validated; unknown names raise)."""
         return as_render_options({**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, **changes})
 
@@ -145,7 +166,7 @@ def _color(c: Any, name: str) -> Color:
     return (int(t[0]), int(t[1]), int(t[2]))
 
 
-def as_render_options(value: "RenderOptions | Mapping[str, Any] | None" = None) -> RenderOptions:
+def as_render_options(value: RenderOptions | Mapping[str, Any] | None = None) -> RenderOptions:
     """``value`` as :class:`RenderOptions`: ``None`` gives the defaults; a dict names fields."""
     if value is None:
         return RenderOptions()
@@ -197,7 +218,7 @@ class Scene:
     metrics: dict[str, float] = field(default_factory=dict)
 
     @classmethod
-    def from_core(cls, core, env: int = 0, trail: NDArray | None = None) -> "Scene":
+    def from_core(cls, core, env: int = 0, trail: NDArray | None = None) -> Scene:
         """Environment ``env`` of a :class:`formation_env.core.FormationCore` as it is now."""
         cfg = core.config
         s = core.state[env]
@@ -220,11 +241,23 @@ class Scene:
             "crashes": ep["crashes"],
             "alive": float(alive.sum()),
         }
-        return cls(bounds=cfg.bounds.as_array(), positions=pos, velocities=s[:, 3:6].copy(), yaw=s[:, 8].copy(),
-                   alive=alive, slots=slots, leader=core.leader()[env, :2].copy(), obstacles=obstacles,
-                   quad_radius=cfg.quad_radius, sensing_radius=cfg.sensing_radius, altitude=cfg.altitude,
-                   path_xy=path_samples(core.path, cfg.episode_seconds), time=float(core.time()[env]),
-                   trail=trail, metrics=metrics)
+        return cls(
+            bounds=cfg.bounds.as_array(),
+            positions=pos,
+            velocities=s[:, 3:6].copy(),
+            yaw=s[:, 8].copy(),
+            alive=alive,
+            slots=slots,
+            leader=core.leader()[env, :2].copy(),
+            obstacles=obstacles,
+            quad_radius=cfg.quad_radius,
+            sensing_radius=cfg.sensing_radius,
+            altitude=cfg.altitude,
+            path_xy=path_samples(core.path, cfg.episode_seconds),
+            time=float(core.time()[env]),
+            trail=trail,
+            metrics=metrics,
+        )
 
 
 @lru_cache(maxsize=64)
@@ -293,8 +326,7 @@ class _Painter:
         return (np.asarray(x) - self.x0) * self.s, (self.y1 - np.asarray(y)) * self.sy
 
     def xz(self, x, z):
-        return ((np.asarray(x) - self.x0) * self.s,
-                self.side_top + self.side_pad + (self.z1 - np.asarray(z)) * self.sz)
+        return ((np.asarray(x) - self.x0) * self.s, self.side_top + self.side_pad + (self.z1 - np.asarray(z)) * self.sz)
 
 
 def draw_scene(scene: Scene, options: RenderOptions | None = None) -> NDArray[np.uint8]:
@@ -341,8 +373,12 @@ def draw_scene(scene: Scene, options: RenderOptions | None = None) -> NDArray[np
         tx, ty = p.xy(trail[..., 0], trail[..., 1])
         tw = thin if many else lw
         for i in range(n):
-            d.line(list(zip(tx[:, i].tolist(), ty[:, i].tolist())), fill=_lighter(colors[i], 0.35), width=tw,
-                   joint="curve" if not many else None)
+            d.line(
+                list(zip(tx[:, i].tolist(), ty[:, i].tolist())),
+                fill=_lighter(colors[i], 0.35),
+                width=tw,
+                joint="curve" if not many else None,
+            )
     # Slots: a ring in the quadrotor's colour.
     if o.show_slots:
         for i in range(n):
@@ -368,16 +404,26 @@ def draw_scene(scene: Scene, options: RenderOptions | None = None) -> NDArray[np
                 ex, ey = cx + ux * L, cy + uy * L
                 d.line([(cx, cy), (ex, ey)], fill=(40, 40, 40), width=thin)
                 h = min(max(3.5 * ss, 0.3 * L), 8 * ss) if not many else 2.5 * ss
-                d.polygon([(ex, ey), (ex - ux * h - uy * h * 0.5, ey - uy * h + ux * h * 0.5),
-                           (ex - ux * h + uy * h * 0.5, ey - uy * h - ux * h * 0.5)], fill=(40, 40, 40))
+                d.polygon(
+                    [
+                        (ex, ey),
+                        (ex - ux * h - uy * h * 0.5, ey - uy * h + ux * h * 0.5),
+                        (ex - ux * h + uy * h * 0.5, ey - uy * h - ux * h * 0.5),
+                    ],
+                    fill=(40, 40, 40),
+                )
         circle(cx, cy, r_px, fill=colors[i], outline=(30, 30, 30), width=thin)
         if r_px >= 3 * ss:  # heading tick from the centre to the rim
             yaw = float(scene.yaw[i])
-            d.line([(cx, cy), (cx + math.cos(yaw) * r_px, cy - math.sin(yaw) * r_px)], fill=(255, 255, 255),
-                   width=thin)
+            d.line([(cx, cy), (cx + math.cos(yaw) * r_px, cy - math.sin(yaw) * r_px)], fill=(255, 255, 255), width=thin)
         if not many:
-            d.text((cx + r_px + 2 * ss, cy - r_px - 2 * ss), str(i), fill=o.text, font=_font(o.font_size * ss - 2 * ss),
-                   anchor="lb")
+            d.text(
+                (cx + r_px + 2 * ss, cy - r_px - 2 * ss),
+                str(i),
+                fill=o.text,
+                font=_font(o.font_size * ss - 2 * ss),
+                anchor="lb",
+            )
     if o.side_view:
         _draw_side(d, p, scene, o, colors, alive, trail, r_px, many)
     if o.show_scale:
@@ -411,7 +457,7 @@ def _draw_side(d, p: _Painter, scene: Scene, o: RenderOptions, colors, alive, tr
     top = p.side_top
     d.rectangle((0, top, p.W * ss, p.H * ss), fill=(247, 247, 247))
     d.line([(0, top), (p.W * ss, top)], fill=(180, 180, 180), width=ss)
-    for x, y, r in scene.obstacles:  # cylinders from the ground up, seen from the side
+    for x, _y, r in scene.obstacles:  # cylinders from the ground up, seen from the side
         x0, _ = p.xz(x - r, 0.0)
         x1, _ = p.xz(x + r, 0.0)
         _, zt = p.xz(0.0, p.z1)
@@ -430,8 +476,11 @@ def _draw_side(d, p: _Painter, scene: Scene, o: RenderOptions, colors, alive, tr
     if trail is not None and len(trail) > 1:
         tx, tz = p.xz(trail[..., 0], trail[..., 2])
         for i in range(len(colors)):
-            d.line(list(zip(tx[:, i].tolist(), tz[:, i].tolist())), fill=_lighter(colors[i], 0.35),
-                   width=ss if many else max(int(round(1.5 * ss)), 1))
+            d.line(
+                list(zip(tx[:, i].tolist(), tz[:, i].tolist())),
+                fill=_lighter(colors[i], 0.35),
+                width=ss if many else max(int(round(1.5 * ss)), 1),
+            )
     r = min(r_px, 4 * ss) if many else max(min(r_px, 5 * ss), 2.5 * ss)
     for i in range(len(colors)):
         cx, cz = p.xz(scene.positions[i, 0], scene.positions[i, 2])
@@ -462,16 +511,22 @@ def _draw_metrics(d, p: _Painter, scene: Scene, o: RenderOptions) -> None:
     lines.append(f"t = {scene.time:5.1f} s")
     if m:
         n = len(scene.positions)
-        lines += [f"formation error {_fmt_m(m.get('formation_error', math.inf))}",
-                  f"clearance {_fmt_m(m.get('clearance', math.inf))} (min {_fmt_m(m.get('min_clearance', math.inf))})",
-                  f"collided {int(m.get('agents_collided', 0))}  crashed {int(m.get('crashes', 0))}  "
-                  f"flying {int(m.get('alive', n))}/{n}"]
+        lines += [
+            f"formation error {_fmt_m(m.get('formation_error', math.inf))}",
+            f"clearance {_fmt_m(m.get('clearance', math.inf))} (min {_fmt_m(m.get('min_clearance', math.inf))})",
+            f"collided {int(m.get('agents_collided', 0))}  crashed {int(m.get('crashes', 0))}  "
+            f"flying {int(m.get('alive', n))}/{n}",
+        ]
     f = _font(o.font_size * ss)
     step = int(o.font_size * 1.35 * ss)
     w = max(d.textlength(s, font=f) for s in lines)
     x, y = 6 * ss, 6 * ss
-    d.rectangle((x - 3 * ss, y - 3 * ss, x + w + 4 * ss, y + step * len(lines) + 1 * ss), fill=(255, 255, 255, 200),
-                outline=(200, 200, 200, 255), width=ss)
+    d.rectangle(
+        (x - 3 * ss, y - 3 * ss, x + w + 4 * ss, y + step * len(lines) + 1 * ss),
+        fill=(255, 255, 255, 200),
+        outline=(200, 200, 200, 255),
+        width=ss,
+    )
     for k, s in enumerate(lines):
         d.text((x, y + k * step), s, fill=o.text, font=f)
 
@@ -490,8 +545,12 @@ def _draw_legend(d, p: _Painter, o: RenderOptions, r_px: float) -> None:
     x1 = p.W * ss - 6 * ss
     x0 = x1 - w
     y = 6 * ss
-    d.rectangle((x0 - 4 * ss, y - 3 * ss, x1 + 3 * ss, y + step * len(items) + ss), fill=(255, 255, 255, 200),
-                outline=(200, 200, 200, 255), width=ss)
+    d.rectangle(
+        (x0 - 4 * ss, y - 3 * ss, x1 + 3 * ss, y + step * len(items) + ss),
+        fill=(255, 255, 255, 200),
+        outline=(200, 200, 200, 255),
+        width=ss,
+    )
     c0 = o.palette[0]
     r = 4 * ss
     for k, s in enumerate(items):
@@ -505,19 +564,25 @@ def _draw_legend(d, p: _Painter, o: RenderOptions, r_px: float) -> None:
         elif s == "obstacle":
             d.ellipse((cx - r, cy - r, cx + r, cy + r), fill=o.obstacle)
         elif s == "contact ring":
-            d.ellipse((cx - r - 2 * ss, cy - r - 2 * ss, cx + r + 2 * ss, cy + r + 2 * ss), fill=o.contact,
-                      outline=_lighter(o.obstacle, 0.45), width=ss)
+            d.ellipse(
+                (cx - r - 2 * ss, cy - r - 2 * ss, cx + r + 2 * ss, cy + r + 2 * ss),
+                fill=o.contact,
+                outline=_lighter(o.obstacle, 0.45),
+                width=ss,
+            )
         elif s.startswith("velocity"):
             d.line([(cx - 6 * ss, cy), (cx + 4 * ss, cy)], fill=(40, 40, 40), width=ss)
             d.polygon([(cx + 7 * ss, cy), (cx + 3 * ss, cy - 3 * ss), (cx + 3 * ss, cy + 3 * ss)], fill=(40, 40, 40))
         else:
-            d.ellipse((cx - r - 2 * ss, cy - r - 2 * ss, cx + r + 2 * ss, cy + r + 2 * ss), outline=c0 + (120,),
-                      width=ss)
+            d.ellipse(
+                (cx - r - 2 * ss, cy - r - 2 * ss, cx + r + 2 * ss, cy + r + 2 * ss), outline=c0 + (120,), width=ss
+            )
         d.text((x0 + glyph + 4 * ss, cy), s, fill=o.text, font=f, anchor="lm")
 
 
-def core_frame(core, env: int = 0, trail: NDArray | None = None,
-               options: RenderOptions | None = None) -> NDArray[np.uint8]:
+def core_frame(
+    core, env: int = 0, trail: NDArray | None = None, options: RenderOptions | None = None
+) -> NDArray[np.uint8]:
     """The frame of environment ``env`` of a :class:`formation_env.core.FormationCore`;
     ``trail`` (T, N, 3) its positions since the reset, one per agent step."""
     return draw_scene(Scene.from_core(core, env, trail), options)
@@ -658,8 +723,15 @@ class VideoWriter:
                 import imageio_ffmpeg
 
                 self._mp4 = imageio_ffmpeg.write_frames(
-                    self.path, (frame.shape[1], frame.shape[0]), fps=self.fps, codec="libx264", quality=self.quality,
-                    pix_fmt_out="yuv420p", macro_block_size=1, ffmpeg_log_level="error")
+                    self.path,
+                    (frame.shape[1], frame.shape[0]),
+                    fps=self.fps,
+                    codec="libx264",
+                    quality=self.quality,
+                    pix_fmt_out="yuv420p",
+                    macro_block_size=1,
+                    ffmpeg_log_level="error",
+                )
                 self._mp4.send(None)
             self._mp4.send(np.ascontiguousarray(frame))
         self.frames += 1
@@ -675,15 +747,16 @@ class VideoWriter:
             self._gif = None
         return self.path
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
 
-def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors: int = 128,
-             keep: Sequence[Color] = PALETTE) -> str:
+def save_gif(
+    frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors: int = 128, keep: Sequence[Color] = PALETTE
+) -> str:
     """Frames as a looping GIF at ``fps`` (GIF delays are whole centiseconds).
 
     One palette for every frame: the colours ``keep`` (the quadrotors', which cover few pixels
@@ -695,8 +768,9 @@ def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors:
     if not frames:
         raise ValueError("save_gif needs at least one frame")
     if not 2 <= int(colors) <= 255:
-        raise ValueError(f"colors = {colors!r} is invalid; valid: an integer from 2 to 255 (one index stays free "
-                         f"for transparency)")
+        raise ValueError(
+            f"colors = {colors!r} is invalid; valid: an integer from 2 to 255 (one index stays free for transparency)"
+        )
     fixed = list(dict.fromkeys([tuple(c) for c in keep] + [_lighter((c[0], c[1], c[2]), 0.35) for c in keep]))
     fixed = fixed[: max(int(colors) // 2, 0)]
     k = max(len(frames) // 8, 1)
@@ -706,10 +780,18 @@ def save_gif(frames: Sequence[NDArray[np.uint8]], path: str, fps: float, colors:
     entries = adaptive.getpalette()[: 3 * n_adaptive] + [v for c in fixed for v in c]
     palette = Image.new("P", (1, 1))
     palette.putpalette(entries)
-    images = [Image.fromarray(np.ascontiguousarray(f)).quantize(palette=palette, dither=Image.Dither.NONE)
-              for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=max(int(round(1000.0 / fps)), 20),
-                   loop=0, optimize=True, disposal=1)
+    images = [
+        Image.fromarray(np.ascontiguousarray(f)).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames
+    ]
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=max(int(round(1000.0 / fps)), 20),
+        loop=0,
+        optimize=True,
+        disposal=1,
+    )
     return path
 
 
@@ -787,9 +869,14 @@ class EpisodeRecorder:
         self._core = None
 
 
-def side_by_side(panels: Sequence[Sequence[NDArray[np.uint8]]], labels: Sequence[str],
-                 subtitles: Sequence[str] | None = None, gap: int = 6, font_size: int = 14,
-                 background: Color = (255, 255, 255)) -> list[NDArray[np.uint8]]:
+def side_by_side(
+    panels: Sequence[Sequence[NDArray[np.uint8]]],
+    labels: Sequence[str],
+    subtitles: Sequence[str] | None = None,
+    gap: int = 6,
+    font_size: int = 14,
+    background: Color = (255, 255, 255),
+) -> list[NDArray[np.uint8]]:
     """Several videos' frames next to one another, each under a header with its label (and a
     subtitle line); a shorter one holds its last frame. All frames of all panels must have one
     size. Returns the composite frames, of even height and width."""
@@ -828,8 +915,14 @@ def side_by_side(panels: Sequence[Sequence[NDArray[np.uint8]]], labels: Sequence
 
 
 # --------------------------------------------------------------------------- one env, one episode
-def record_episode(env, policy: Callable[[Any], Any], path: str, seed: int | None = None,
-                   fps: float | None = None, max_steps: int | None = None) -> int:
+def record_episode(
+    env,
+    policy: Callable[[Any], Any],
+    path: str,
+    seed: int | None = None,
+    fps: float | None = None,
+    max_steps: int | None = None,
+) -> int:
     """Fly one episode of ``env`` with ``policy`` into the video ``path`` (.mp4 or .gif); returns the
     number of frames written (the reset's and one per step).
 
@@ -840,8 +933,9 @@ def record_episode(env, policy: Callable[[Any], Any], path: str, seed: int | Non
     becomes a ``.gif`` when ffmpeg is missing (see :class:`VideoWriter`).
     """
     if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got "
-                         f"{getattr(env, 'render_mode', None)!r}")
+        raise ValueError(
+            f"record_episode needs an env made with render_mode='rgb_array', got {getattr(env, 'render_mode', None)!r}"
+        )
     fps = float(env.metadata.get("render_fps", 10)) if fps is None else fps
     cap = max_steps
     if cap is None:
@@ -852,9 +946,11 @@ def record_episode(env, policy: Callable[[Any], Any], path: str, seed: int | Non
         parallel = hasattr(env, "possible_agents")
         first = env.reset(seed=seed)
         if not (isinstance(first, tuple) and len(first) == 2) or (parallel and not isinstance(first[0], dict)):
-            raise TypeError("record_episode takes a PettingZoo ParallelEnv or a Gymnasium env (reset returning "
-                            f"(observations, infos)); got {type(env).__name__}, whose reset returned "
-                            f"{type(first).__name__}")
+            raise TypeError(
+                "record_episode takes a PettingZoo ParallelEnv or a Gymnasium env (reset returning "
+                f"(observations, infos)); got {type(env).__name__}, whose reset returned "
+                f"{type(first).__name__}"
+            )
         obs = first[0]
         writer.append(env.render())
         for _ in range(int(cap)):

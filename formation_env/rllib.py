@@ -29,7 +29,8 @@ in ``docs/scale_out.md``). :class:`FormationMetricsCallback` logs those metrics 
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -39,12 +40,14 @@ try:
     from ray.rllib.callbacks.callbacks import RLlibCallback
     from ray.rllib.env.multi_agent_env import MultiAgentEnv
 except ImportError as e:  # pragma: no cover - depends on the environment
-    raise ImportError("formation_env.rllib needs Ray RLlib: pip install 'formation_env[rllib]' "
-                      f"(ray[rllib] and torch); importing it failed with: {e}") from e
+    raise ImportError(
+        "formation_env.rllib needs Ray RLlib: pip install 'formation_env[rllib]' "
+        f"(ray[rllib] and torch); importing it failed with: {e}"
+    ) from e
 
-from formation_env.scenarios import make_config
 from formation_env.core import METRICS, FormationCore
 from formation_env.render import core_frame
+from formation_env.scenarios import make_config
 
 INFO_KEY = "formation_episode"
 POLICY_ID = "shared"

@@ -29,7 +29,8 @@ What a crashed agent's slot does while its teammates fly on, ``dead_agent=``:
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -37,10 +38,10 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv
 
 from formation_env import validation as V
-from formation_env.scenarios import make_config
 from formation_env.core import FormationCore
 from formation_env.infos import EPISODE_KEY
 from formation_env.render import core_frame
+from formation_env.scenarios import make_config
 from formation_env.vector import check_batch_actions
 
 DEAD_AGENT_MODES = ("absorb", "reset")
@@ -71,7 +72,7 @@ _DORMANT_INFO = _SharedInfo(active=False)
 class AgentSlot:
     """What ``get_attr``, ``set_attr`` and ``env_method`` reach for one slot of the VecEnv."""
 
-    def __init__(self, vec: "FormationVecEnv", env_index: int, agent_index: int):
+    def __init__(self, vec: FormationVecEnv, env_index: int, agent_index: int):
         self._vec = vec
         self.env_index = env_index
         self.agent_index = agent_index
@@ -98,8 +99,14 @@ class AgentSlot:
 class FormationVecEnv(VecEnv):
     """``num_envs`` formations of ``N`` quadrotors as ``num_envs * N`` SB3 slots (see the module docstring)."""
 
-    def __init__(self, num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb",
-                 render_mode: str | None = None, **config: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | None = None,
+        dead_agent: str = "absorb",
+        render_mode: str | None = None,
+        **config: Any,
+    ):
         if dead_agent not in DEAD_AGENT_MODES:
             raise ValueError(f"unknown dead_agent {dead_agent!r}; valid: {list(DEAD_AGENT_MODES)}")
         if render_mode not in (None, "rgb_array"):
@@ -112,8 +119,11 @@ class FormationVecEnv(VecEnv):
         self.agents_per_env = n = self.config.num_agents
         self._slots = [AgentSlot(self, b, i) for b in range(num_envs) for i in range(n)]
         low, high = self.core.layout.bounds()
-        super().__init__(num_envs * n, spaces.Box(low, high, dtype=np.float32),
-                         spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32))
+        super().__init__(
+            num_envs * n,
+            spaces.Box(low, high, dtype=np.float32),
+            spaces.Box(-1.0, 1.0, (self.core.action_dim,), dtype=np.float32),
+        )
         self._actions: NDArray | None = None
 
     # ------------------------------------------------------------- reset/step
@@ -212,6 +222,8 @@ class FormationVecEnv(VecEnv):
         pass
 
 
-def make_vec_env(num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb", **config: Any) -> FormationVecEnv:
+def make_vec_env(
+    num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb", **config: Any
+) -> FormationVecEnv:
     """An SB3 VecEnv of ``num_envs`` formations (``num_envs * N`` slots) of ``scenario`` with ``config`` overrides."""
     return FormationVecEnv(num_envs, scenario, dead_agent=dead_agent, **config)

@@ -57,8 +57,9 @@ def step(
     flat_u = np.ascontiguousarray(np.broadcast_to(w, batch + (INPUT_DIM,)).reshape(-1, INPUT_DIM))
     n = flat_s.shape[0]
     vehicle = Vehicle(params.as_array(), _NO_GAINS, _NO_LIMITS)
-    kernels.advance(flat_s, flat_u, _UNSCALED, np.ones(n, dtype=np.bool_), _open_world(n), vehicle, float(dt),
-                    int(substeps))
+    kernels.advance(
+        flat_s, flat_u, _UNSCALED, np.ones(n, dtype=np.bool_), _open_world(n), vehicle, float(dt), int(substeps)
+    )
     return flat_s.reshape(batch + (STATE_DIM,))
 
 
@@ -66,16 +67,24 @@ def fly_setpoints(state: NDArray, setpoints: NDArray, vehicle: Vehicle, dt: floa
     """Fly ``setpoints`` (n, 7) ``[x, y, z, vx, vy, vz, psi]`` with the PD cascade for
     ``substeps`` RK4 steps of ``dt``, in place on ``state`` (n, 12)."""
     n = state.shape[0]
-    kernels.advance(state, setpoints, _setpoint_command(), np.ones(n, dtype=np.bool_), _open_world(n), vehicle, dt,
-                    substeps)
+    kernels.advance(
+        state, setpoints, _setpoint_command(), np.ones(n, dtype=np.bool_), _open_world(n), vehicle, dt, substeps
+    )
 
 
 def _setpoint_command() -> Command:
     return Command(SETPOINT, np.ones(4), np.zeros(4))
 
 
-def step_response(axis: str, size: float = 1.0, t_end: float = 10.0, dt: float = 0.005,
-                  gains: Gains = Gains(), limits: Limits = Limits(), params: QuadParams = QuadParams()):
+def step_response(
+    axis: str,
+    size: float = 1.0,
+    t_end: float = 10.0,
+    dt: float = 0.005,
+    gains: Gains = Gains(),
+    limits: Limits = Limits(),
+    params: QuadParams = QuadParams(),
+):
     """Closed-loop response from hover at z = 1 m to a setpoint ``size`` m away along ``axis``
     (``"x"``, ``"y"`` or ``"z"``). Returns times (T,) and states (T, 12)."""
     k = "xyz".index(axis)
@@ -104,16 +113,26 @@ def step_response_metrics(size: float = 1.0, **kw) -> dict[str, dict[str, float]
         rise = t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]
         outside = np.flatnonzero(np.abs(y - 1.0) > 0.02)
         settle = t[min(outside[-1] + 1, len(t) - 1)] if len(outside) else 0.0
-        res[name] = {"rise_time": float(rise), "overshoot": float(max(y.max() - 1.0, 0.0)),
-                     "settling_time": float(settle), "max_tilt_deg": float(np.rad2deg(np.abs(s[:, 6:8]).max()))}
+        res[name] = {
+            "rise_time": float(rise),
+            "overshoot": float(max(y.max() - 1.0, 0.0)),
+            "settling_time": float(settle),
+            "max_tilt_deg": float(np.rad2deg(np.abs(s[:, 6:8]).max())),
+        }
     return res
 
 
 def sensor_of(layout: ObservationLayout, altitude: float) -> Sensor:
     """The kernels' :class:`~formation_env.kernels.records.Sensor` for an observation layout."""
     low, high = layout.limits
-    return Sensor(int(layout.num_neighbors), int(layout.num_obstacles), float(layout.sensing_radius), float(altitude),
-                  np.ascontiguousarray(low), np.ascontiguousarray(high))
+    return Sensor(
+        int(layout.num_neighbors),
+        int(layout.num_obstacles),
+        float(layout.sensing_radius),
+        float(altitude),
+        np.ascontiguousarray(low),
+        np.ascontiguousarray(high),
+    )
 
 
 def observe(
@@ -137,12 +156,18 @@ def observe(
     (:func:`formation_env.kernels.sense`).
     """
     b, n, _ = state.shape
-    world = World(n, np.ascontiguousarray(obstacles, dtype=np.float64), np.ascontiguousarray(obstacle_mask),
-                  float(quad_radius))
-    formation = Formation(np.ascontiguousarray(leader, dtype=np.float64),
-                          np.ascontiguousarray(offsets[:, :2], dtype=np.float64))
-    obs, err = kernels.sense(np.ascontiguousarray(state, dtype=np.float64).reshape(b * n, STATE_DIM),
-                             np.ascontiguousarray(sensed, dtype=np.bool_).reshape(-1), formation, world,
-                             sensor_of(layout, altitude), nearest_scratch(b * n, layout.num_neighbors,
-                                                                          layout.num_obstacles))
+    world = World(
+        n, np.ascontiguousarray(obstacles, dtype=np.float64), np.ascontiguousarray(obstacle_mask), float(quad_radius)
+    )
+    formation = Formation(
+        np.ascontiguousarray(leader, dtype=np.float64), np.ascontiguousarray(offsets[:, :2], dtype=np.float64)
+    )
+    obs, err = kernels.sense(
+        np.ascontiguousarray(state, dtype=np.float64).reshape(b * n, STATE_DIM),
+        np.ascontiguousarray(sensed, dtype=np.bool_).reshape(-1),
+        formation,
+        world,
+        sensor_of(layout, altitude),
+        nearest_scratch(b * n, layout.num_neighbors, layout.num_obstacles),
+    )
     return obs.reshape(b, n, -1), err.reshape(b, n)

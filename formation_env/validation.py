@@ -15,7 +15,8 @@ from __future__ import annotations
 import cmath
 import math
 import numbers
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,16 +97,25 @@ def _interval(low, high, low_open, high_open) -> str:
     return ""
 
 
-def number(name: str, v: Any, low: float | None = None, high: float | None = MAX_MAGNITUDE,
-           low_open: bool = False, high_open: bool = False) -> float:
+def number(
+    name: str,
+    v: Any,
+    low: float | None = None,
+    high: float | None = MAX_MAGNITUDE,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
     """``v`` as a float, if it is a finite real number within the bounds; else ConfigError."""
     what = f"a finite number {_interval(low, high, low_open, high_open)}".rstrip()
     if not is_real(v):
         raise ConfigTypeError(f"{name} must be {what}, got {short(v)} of type {type(v).__name__}")
     # A float32 or float16 scalar is read as its shortest decimal: np.float32(0.02) is 0.02.
     f = float(str(v)) if isinstance(v, np.floating) and v.dtype.itemsize < 8 else float(v)
-    if not np.isfinite(f) or (low is not None and (f <= low if low_open else f < low)) \
-            or (high is not None and (f >= high if high_open else f > high)):
+    if (
+        not np.isfinite(f)
+        or (low is not None and (f <= low if low_open else f < low))
+        or (high is not None and (f >= high if high_open else f > high))
+    ):
         raise ConfigError(f"{name} must be {what}, got {short(v)}")
     return f
 
@@ -141,8 +151,9 @@ def choice(name: str, v: Any, valid: Sequence[str]) -> str:
     return v
 
 
-def pair(name: str, v: Any, low: float | None = None, low_open: bool = False, ordered: bool = False,
-         what: str = "") -> tuple[float, float]:
+def pair(
+    name: str, v: Any, low: float | None = None, low_open: bool = False, ordered: bool = False, what: str = ""
+) -> tuple[float, float]:
     """Two finite numbers (a tuple, list or array of length 2); ``ordered``: first below second."""
     desc = what or "two finite numbers"
     if isinstance(v, (str, bytes)) or not isinstance(v, (Sequence, np.ndarray)) or len(v) != 2:
@@ -195,8 +206,15 @@ def pd_poles(kp: float, kd: float, scale: float) -> tuple[complex, complex]:
     return (-b + root) / 2, (-b - root) / 2
 
 
-def check_dynamics(mass: float, inertia: tuple[float, float, float], g: float, gains: dict[str, float],
-                   max_torque_xy: float, max_torque_z: float, sim_dt: float) -> None:
+def check_dynamics(
+    mass: float,
+    inertia: tuple[float, float, float],
+    g: float,
+    gains: dict[str, float],
+    max_torque_xy: float,
+    max_torque_z: float,
+    sim_dt: float,
+) -> None:
     """Raise ConfigError if the physics step cannot stay finite (docs/reliability.md, "Dynamics").
 
     1. Every PD loop, linearised at hover as in :func:`formation_env.control.pole_placement_gains`
@@ -221,7 +239,8 @@ def check_dynamics(mass: float, inertia: tuple[float, float, float], g: float, g
                     f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g} (with the quad's inertia and g) make the {axis} loop "
                     f"diverge at sim_dt={sim_dt:g} s "
                     f"(closed-loop pole {complex(lam):.4g}/s, RK4 amplification {amp:.4g} per step > 1); valid: "
-                    f"gains whose poles lam satisfy |R(lam sim_dt)| <= 1 (lower the gains or sim_dt)")
+                    f"gains whose poles lam satisfy |R(lam sim_dt)| <= 1 (lower the gains or sim_dt)"
+                )
     for name, torque, inert in (("ixx", max_torque_xy, ixx), ("iyy", max_torque_xy, iyy), ("izz", max_torque_z, izz)):
         kick = torque / (2.0 * inert) * sim_dt**2
         if not kick <= MAX_ATTITUDE_KICK:
@@ -229,17 +248,21 @@ def check_dynamics(mass: float, inertia: tuple[float, float, float], g: float, g
                 f"quad.{name}={inert:g} kg m^2 is too small for the torque limit (limits) {torque:g} N m at "
                 f"sim_dt={sim_dt:g} s: "
                 f"the saturated torque turns the quadrotor {kick:.3g} rad in one physics step; valid: "
-                f"torque / (2 {name}) sim_dt^2 <= {MAX_ATTITUDE_KICK} rad")
+                f"torque / (2 {name}) sim_dt^2 <= {MAX_ATTITUDE_KICK} rad"
+            )
     for axis in ("x", "y"):
         kp, kd = gains[f"kp_{axis}"], gains[f"kd_{axis}"]
         if kp > 0 and not kd / kp <= MAX_LEAD_TIME:
-            raise ConfigError(f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g}: the {axis} loop lags by kd/kp = {kd / kp:.3g} s; "
-                              f"valid: kp_{axis} = 0 or kd_{axis} / kp_{axis} <= {MAX_LEAD_TIME:g} s")
+            raise ConfigError(
+                f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g}: the {axis} loop lags by kd/kp = {kd / kp:.3g} s; "
+                f"valid: kp_{axis} = 0 or kd_{axis} / kp_{axis} <= {MAX_LEAD_TIME:g} s"
+            )
 
 
 # ------------------------------------------------------------------ layouts
-def check_layout(obstacles: Any, capacity: int, starts: NDArray, destinations: NDArray | None, quad_radius: float,
-                 where: str) -> NDArray[np.float64]:
+def check_layout(
+    obstacles: Any, capacity: int, starts: NDArray, destinations: NDArray | None, quad_radius: float, where: str
+) -> NDArray[np.float64]:
     """A generated obstacle layout as a finite (M, 3) array, ``M <= capacity``, radii > 0, none
     touching a start position or a destination slot, both (N, 2) (surface closer than
     ``quad_radius``). ``where`` names the scenario, environment and seed for the message."""
@@ -248,12 +271,15 @@ def check_layout(obstacles: Any, capacity: int, starts: NDArray, destinations: N
     except ConfigError as e:
         raise type(e)(f"the obstacle generator of {where} made an invalid layout: {e}") from None
     if len(obs) > capacity:
-        raise ConfigError(f"the obstacle generator of {where} made {len(obs)} obstacles, more than "
-                          f"max_obstacles={capacity}")
+        raise ConfigError(
+            f"the obstacle generator of {where} made {len(obs)} obstacles, more than max_obstacles={capacity}"
+        )
     if np.any(obs[:, 2] <= 0):
         j = int(np.flatnonzero(obs[:, 2] <= 0)[0])
-        raise ConfigError(f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} with a "
-                          f"radius <= 0; valid: radius > 0")
+        raise ConfigError(
+            f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} with a "
+            f"radius <= 0; valid: radius > 0"
+        )
     for label, points in (("start position", starts), ("destination slot", destinations)):
         if points is None or not len(obs):
             continue
@@ -261,9 +287,11 @@ def check_layout(obstacles: Any, capacity: int, starts: NDArray, destinations: N
         bad = np.argwhere(clear < quad_radius)
         if len(bad):
             i, j = bad[0]
-            raise ConfigError(f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} on the "
-                              f"{label} of quad_{i} {tuple(np.round(points[i], 6).tolist())}; valid: surfaces at "
-                              f"least quad_radius={quad_radius:g} m from every start position and destination slot")
+            raise ConfigError(
+                f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} on the "
+                f"{label} of quad_{i} {tuple(np.round(points[i], 6).tolist())}; valid: surfaces at "
+                f"least quad_radius={quad_radius:g} m from every start position and destination slot"
+            )
     return obs
 
 
@@ -290,8 +318,9 @@ def action_array(actions: Any, shape: tuple[int, ...], name: str = "actions") ->
     except (TypeError, ValueError):
         raise ActionTypeError(f"{name} must be a numeric array of shape {shape}, got {short(actions)}") from None
     if a.dtype.kind not in "iuf":
-        raise ActionTypeError(f"{name} must be a numeric array of shape {shape} of real numbers (int or float "
-                              f"dtype), got dtype {a.dtype}")
+        raise ActionTypeError(
+            f"{name} must be a numeric array of shape {shape} of real numbers (int or float dtype), got dtype {a.dtype}"
+        )
     if a.shape != shape:
         raise ActionError(f"{name} must have shape {shape}, got {a.shape}")
     return a.astype(np.float64, copy=False)
@@ -301,12 +330,17 @@ def finite_actions(a: NDArray[np.float64]) -> None:
     """Raise ActionError naming the environment and the agent of the first NaN or infinite action (B, N, A)."""
     if not np.isfinite(a).all():
         e, i = (int(k) for k in np.argwhere(~np.isfinite(a).all(axis=-1))[0])
-        raise ActionError(f"the action of quad_{i} in environment {e} contains NaN or infinite values: "
-                          f"{a[e, i].tolist()}; valid: finite numbers (clipped to [-1, 1])", env_index=e, agent=i)
+        raise ActionError(
+            f"the action of quad_{i} in environment {e} contains NaN or infinite values: "
+            f"{a[e, i].tolist()}; valid: finite numbers (clipped to [-1, 1])",
+            env_index=e,
+            agent=i,
+        )
 
 
-def step_actions(actions: Any, shape: tuple[int, int, int], rngs: list, steps: NDArray[np.int64],
-                 max_steps: int) -> NDArray[np.float64]:
+def step_actions(
+    actions: Any, shape: tuple[int, int, int], rngs: list, steps: NDArray[np.int64], max_steps: int
+) -> NDArray[np.float64]:
     """What :meth:`formation_env.core.FormationCore.step` checks before it moves anything: every
     environment was reset (its generator ``rngs[e]`` exists) and is within its episode
     (``steps < max_steps``), and the actions (B, N, A) are real, of ``shape`` and finite."""
@@ -315,8 +349,10 @@ def step_actions(actions: Any, shape: tuple[int, int, int], rngs: list, steps: N
         raise ResetNeeded(f"environment(s) {never[:10]} stepped before reset: call reset() first")
     if np.any(steps >= max_steps):
         over = np.flatnonzero(steps >= max_steps)[:10].tolist()
-        raise ResetNeeded(f"environment(s) {over} reached the end of their episode ({max_steps} steps): "
-                          f"reset them before stepping again")
+        raise ResetNeeded(
+            f"environment(s) {over} reached the end of their episode ({max_steps} steps): "
+            f"reset them before stepping again"
+        )
     a = action_array(actions, shape)
     finite_actions(a)
     return a

@@ -34,11 +34,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from numpy.typing import NDArray
 
 from formation_env import validation as V
-from formation_env.scenarios import make_config
 from formation_env.core import FormationCore, StepResult
 from formation_env.infos import EPISODE_KEY, start_measures
 from formation_env.render import RenderMixin, RenderOptions, as_render_options, core_frame
 from formation_env.rewards import TERMS
+from formation_env.scenarios import make_config
 
 ENV_ID = "formation_env/Formation-v0"
 
@@ -56,7 +56,7 @@ class _Joint:
     def __init__(self, num_envs: int, scenario: str | None, config: dict[str, Any]):
         self.config = make_config(scenario, **config)
         self.core = FormationCore(self.config, num_envs)
-        n, d, a = self.config.num_agents, self.core.layout.dim, self.core.action_dim
+        n, a = self.config.num_agents, self.core.action_dim
         low, high = self.core.layout.bounds()
         self.single_observation_space = spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (n * a,), dtype=np.float32)
@@ -85,8 +85,13 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario: str | None = None, render_mode: str | None = None,
-                 render_options: RenderOptions | dict | None = None, **config: Any):
+    def __init__(
+        self,
+        scenario: str | None = None,
+        render_mode: str | None = None,
+        render_options: RenderOptions | dict | None = None,
+        **config: Any,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']} or None")
         self._joint = _Joint(1, scenario, config)
@@ -110,15 +115,21 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         if self.render_mode == "human":
             self.render()
         slot_error, clearance = (v[0] for v in start_measures(self.core, [0]))
-        return obs, {"reward_terms": {k: 0.0 for k in self._joint.term_names},
-                     "slot_error": slot_error, "clearance": clearance}
+        return obs, {
+            "reward_terms": {k: 0.0 for k in self._joint.term_names},
+            "slot_error": slot_error,
+            "clearance": clearance,
+        }
 
     def step(self, action):
         if self._done:
             raise V.ResetNeeded("step() before reset() or after the episode ended: call reset() first")
         r, obs, reward, terminated, truncated = self._joint.step(np.asarray(action)[None])
-        info: dict[str, Any] = {"reward_terms": self._joint.terms(r, 0),
-                                "slot_error": r.slot_error[0].copy(), "clearance": r.clearance[0].copy()}
+        info: dict[str, Any] = {
+            "reward_terms": self._joint.terms(r, 0),
+            "slot_error": r.slot_error[0].copy(),
+            "clearance": r.clearance[0].copy(),
+        }
         self._done = bool(terminated[0] or truncated[0])
         if self._done:
             info[EPISODE_KEY] = self.core.episode_metrics(0)
@@ -133,8 +144,14 @@ class FormationVectorEnv(VectorEnv):
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP, "render_fps": 10}
 
-    def __init__(self, num_envs: int = 1, scenario: str | None = None, render_mode: str | None = None,
-                 render_options: RenderOptions | dict | None = None, **config: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | None = None,
+        render_mode: str | None = None,
+        render_options: RenderOptions | dict | None = None,
+        **config: Any,
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array'] or None")
         self._joint = _Joint(num_envs, scenario, config)
@@ -159,8 +176,9 @@ class FormationVectorEnv(VectorEnv):
             seeds = [first + i for i in range(self.num_envs)]
         else:
             if isinstance(seed, (str, bytes)) or not isinstance(seed, (list, tuple, np.ndarray)):
-                raise V.SeedTypeError(f"seed must be None or a non-negative integer (or a list of {self.num_envs} "
-                                      f"of them), got {seed!r}")
+                raise V.SeedTypeError(
+                    f"seed must be None or a non-negative integer (or a list of {self.num_envs} of them), got {seed!r}"
+                )
             seeds = [V.seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
             if len(seeds) != self.num_envs:
                 raise V.SeedError(f"expected {self.num_envs} seeds, got {len(seeds)}")
@@ -201,5 +219,9 @@ class FormationVectorEnv(VectorEnv):
 def register() -> None:
     """Register ``formation_env/Formation-v0`` with Gymnasium (done on ``import formation_env``)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="formation_env.vector:FormationGymEnv",
-                           vector_entry_point="formation_env.vector:FormationVectorEnv", disable_env_checker=False)
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point="formation_env.vector:FormationGymEnv",
+            vector_entry_point="formation_env.vector:FormationVectorEnv",
+            disable_env_checker=False,
+        )

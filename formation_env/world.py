@@ -28,8 +28,13 @@ class Bounds:
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "z"):
-            lo_hi = pair(f"Bounds.{name}", getattr(self, name), -MAX_MAGNITUDE, ordered=True,
-                         what="a finite (low, high) pair with low < high")
+            lo_hi = pair(
+                f"Bounds.{name}",
+                getattr(self, name),
+                -MAX_MAGNITUDE,
+                ordered=True,
+                what="a finite (low, high) pair with low < high",
+            )
             object.__setattr__(self, name, lo_hi)
 
     def as_array(self) -> NDArray[np.float64]:

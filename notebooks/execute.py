@@ -63,8 +63,13 @@ def execute(path: Path, workdir: Path | None = None) -> nbformat.NotebookNode:
     naming the cell if any cell fails."""
     nb = nbformat.read(path, as_version=4)
     with _environment(RUN_ENV):
-        NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3", record_timing=False,
-                       resources={"metadata": {"path": str(workdir or path.parent)}}).execute()
+        NotebookClient(
+            nb,
+            timeout=CELL_TIMEOUT_S,
+            kernel_name="python3",
+            record_timing=False,
+            resources={"metadata": {"path": str(workdir or path.parent)}},
+        ).execute()
     return clean(nb)
 
 
@@ -138,8 +143,11 @@ def compare_keys(stored: dict[str, str], fresh: dict[str, str]) -> list[str]:
     """What differs between two runs' key numbers, one line each (empty when they agree)."""
     problems = [f"{k}: in the stored outputs only (stored {stored[k]!r})" for k in sorted(set(stored) - set(fresh))]
     problems += [f"{k}: in the fresh run only (fresh {fresh[k]!r})" for k in sorted(set(fresh) - set(stored))]
-    problems += [f"{k}: stored {stored[k]!r}, fresh {fresh[k]!r}" for k in sorted(set(stored) & set(fresh))
-                 if not values_agree(stored[k], fresh[k])]
+    problems += [
+        f"{k}: stored {stored[k]!r}, fresh {fresh[k]!r}"
+        for k in sorted(set(stored) & set(fresh))
+        if not values_agree(stored[k], fresh[k])
+    ]
     return problems
 
 

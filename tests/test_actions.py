@@ -25,7 +25,9 @@ def test_every_part_asks_the_action_type(name):
 
 
 def test_unknown_action_type_lists_the_valid_ones():
-    with pytest.raises(ValueError, match=r"unknown action_type 'velocity'.*'position', 'thrust_torque', 'apf_residual'"):
+    with pytest.raises(
+        ValueError, match=r"unknown action_type 'velocity'.*'position', 'thrust_torque', 'apf_residual'"
+    ):
         A.action_type("velocity")
     with pytest.raises(ValueError, match="unknown action_type"):
         formation_env.make_config("paper_obstacle", action_type="velocity")

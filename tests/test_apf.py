@@ -16,8 +16,9 @@ def test_potentials_are_eqs_19_and_20():
     np.testing.assert_allclose(j_obs, 1.0 * np.exp(-4.0 * d2))  # eq. 19, point obstacle
     tgt = np.array([1.0, 0.5])
     np.testing.assert_allclose(apf.target_potential(pts, tgt, P), -np.exp(-4.0 * ((pts - tgt) ** 2).sum(-1)))  # eq. 20
-    np.testing.assert_allclose(apf.potential(pts, obs, np.zeros(1), np.ones(1, bool), tgt, P),
-                               j_obs + apf.target_potential(pts, tgt, P))  # eq. 18
+    np.testing.assert_allclose(
+        apf.potential(pts, obs, np.zeros(1), np.ones(1, bool), tgt, P), j_obs + apf.target_potential(pts, tgt, P)
+    )  # eq. 18
 
 
 def test_correction_4_target_term_uses_its_own_depth_and_width():
@@ -72,10 +73,15 @@ def test_chosen_point_is_admissible_and_best_by_the_criteria():
             continue
         assert apf.clearance(sp[None], reps, radii, mask)[0] >= P.margin - 1e-12
         j_now = apf.potential(np.zeros((1, 2)), reps, radii, mask, t, P)[0]
-        score = lambda q: (np.linalg.norm(q - t) - np.linalg.norm(t)) + apf.potential(q[None], reps, radii, mask, t, P)[0] - j_now
+        score = lambda q: (
+            (np.linalg.norm(q - t) - np.linalg.norm(t)) + apf.potential(q[None], reps, radii, mask, t, P)[0] - j_now
+        )
         ok = [q for q, c in zip(cand, clear) if c >= P.margin]
-        both = [q for q in ok if np.linalg.norm(q - t) < np.linalg.norm(t)
-                and apf.potential(q[None], reps, radii, mask, t, P)[0] < j_now]
+        both = [
+            q
+            for q in ok
+            if np.linalg.norm(q - t) < np.linalg.norm(t) and apf.potential(q[None], reps, radii, mask, t, P)[0] < j_now
+        ]
         pool = both if both else ok
         assert score(sp) == pytest.approx(min(score(q) for q in pool), abs=1e-12)
 
@@ -136,9 +142,13 @@ def test_line_of_sight_keeps_clear_setpoints_and_replaces_lines_that_cut_an_edge
 
     layout, obs = _one_obstacle_obs(3)
     reps = repulsors(obs, layout, 0.15)  # contact radius 0.45 about (0.6, 0.25)
-    sp = np.array([[1.2, 0.0, 0.1],    # beyond the edge: the line passes 0.25 m from the centre
-                   [0.0, -0.75, 0.1],  # away from it: clear
-                   [1.2, 0.0, 0.1]])   # the first again, but the search did not run
+    sp = np.array(
+        [
+            [1.2, 0.0, 0.1],  # beyond the edge: the line passes 0.25 m from the centre
+            [0.0, -0.75, 0.1],  # away from it: clear
+            [1.2, 0.0, 0.1],
+        ]
+    )  # the first again, but the search did not run
     assert apf.clearance(sp[:1, :2], *[r[:1] for r in reps])[0] >= P.margin  # admissible as an AP
     assert line_clearance(sp[:1, None, :2], tuple(r[:1] for r in reps))[0, 0] < 0  # but the line cuts it
     out = line_of_sight(sp, np.array([True, True, False]), reps, P)
@@ -163,7 +173,9 @@ def test_line_of_sight_batched_equals_one_at_a_time():
     reps = repulsors(obs, layout, 0.15)
     sp = np.concatenate([rng.uniform(-0.75, 0.75, (40, 2)), np.zeros((40, 1))], axis=-1)
     active = rng.uniform(size=40) < 0.8
-    out = line_of_sight(sp.reshape(4, 10, 3), active.reshape(4, 10), tuple(r.reshape(4, 10, *r.shape[1:]) for r in reps), P)
+    out = line_of_sight(
+        sp.reshape(4, 10, 3), active.reshape(4, 10), tuple(r.reshape(4, 10, *r.shape[1:]) for r in reps), P
+    )
     for i in range(40):
         one = line_of_sight(sp[i], active[i], tuple(r[i] for r in reps), P)
         assert np.array_equal(out.reshape(40, 3)[i], one)

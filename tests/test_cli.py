@@ -6,19 +6,43 @@ import math
 import numpy as np
 import pytest
 
-from baselines import APFPDPolicy, PDPolicy, RandomPolicy, make_policy
-from baselines import evaluate as ev
-from baselines import reproduce_paper
 import formation_env
+from baselines import APFPDPolicy, PDPolicy, RandomPolicy, make_policy, reproduce_paper
+from baselines import evaluate as ev
 
 
 def test_evaluate_cli_prints_the_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "apf.json"
-    assert ev.main(["--policy", "apf", "--scenario", "paper_obstacle", "--episodes", "4", "--seed", "3",
-                    "--json", str(out), "--no-progress"]) == 0
+    assert (
+        ev.main(
+            [
+                "--policy",
+                "apf",
+                "--scenario",
+                "paper_obstacle",
+                "--episodes",
+                "4",
+                "--seed",
+                "3",
+                "--json",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
-    for label in ("success rate", "obstacle collisions", "agents collided", "inter-agent collisions",
-                  "formation RMSE", "final formation error", "min obstacle clearance", "time to goal", "return"):
+    for label in (
+        "success rate",
+        "obstacle collisions",
+        "agents collided",
+        "inter-agent collisions",
+        "formation RMSE",
+        "final formation error",
+        "min obstacle clearance",
+        "time to goal",
+        "return",
+    ):
         assert label in text
     res = json.loads(out.read_text())
     assert res["summary"]["success"]["mean"] == 1.0

@@ -24,8 +24,7 @@ def closed_loop(s0, setpoint, t_end, dt=0.02, gains=G, limits=L):
 
 def scipy_closed_loop(s0, setpoint, t_end, law=None):
     law = law or (lambda x: C.pd_control(x, setpoint, G, L, P))
-    return solve_ivp(lambda t, x: D.derivative(x, law(x), P), (0, t_end), s0, rtol=1e-10, atol=1e-10,
-                     dense_output=True)
+    return solve_ivp(lambda t, x: D.derivative(x, law(x), P), (0, t_end), s0, rtol=1e-10, atol=1e-10, dense_output=True)
 
 
 def hover_at(z=1.0):
@@ -84,8 +83,14 @@ def printed_law(x, setpoint):
     phd = G.kp_y * (ybd - yb) - G.kd_y * vyb
     thd = G.kp_x * (xbd - xb) - G.kd_x * vxb
     u1 = -P.mass / (np.cos(ph) * np.cos(th)) * (-P.g + G.kp_z * (zd - z_) - G.kd_z * vz)
-    return np.array([u1, G.kp_phi * (phd - ph) - G.kd_phi * p, G.kp_theta * (thd - th) - G.kd_theta * q,
-                     -G.kp_psi * ps - G.kd_psi * r])
+    return np.array(
+        [
+            u1,
+            G.kp_phi * (phd - ph) - G.kd_phi * p,
+            G.kp_theta * (thd - th) - G.kd_theta * q,
+            -G.kp_psi * ps - G.kd_psi * r,
+        ]
+    )
 
 
 def test_printed_laws_diverge_and_corrected_laws_settle():
@@ -122,8 +127,9 @@ def test_saturation_of_tilt_thrust_and_torques():
     assert np.all(np.abs(u[:, 1:3]) <= L.max_torque_xy + 1e-12)
     assert np.all(np.abs(u[:, 3]) <= L.max_torque_z + 1e-12)
     # A far setpoint: the tilt stays within max_tilt (plus the attitude loop's small overshoot).
-    far = solve_ivp(lambda t, x: D.derivative(x, C.pd_control(x, [50, -50, 1], G, L, P), P), (0, 6), hover_at(),
-                    max_step=0.01)
+    far = solve_ivp(
+        lambda t, x: D.derivative(x, C.pd_control(x, [50, -50, 1], G, L, P), P), (0, 6), hover_at(), max_step=0.01
+    )
     assert np.abs(far.y[6:8]).max() < L.max_tilt * 1.1
 
 

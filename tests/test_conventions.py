@@ -17,8 +17,16 @@ from formation_env.core import METRICS
 from formation_env.rewards import TERMS
 from formation_env.vector import ENV_ID
 
-STEP_KEYS = {"reward_terms", "slot_error", "clearance", "obstacle_collision", "agent_collision", "crashed",
-             "out_of_bounds", "active"}
+STEP_KEYS = {
+    "reward_terms",
+    "slot_error",
+    "clearance",
+    "obstacle_collision",
+    "agent_collision",
+    "crashed",
+    "out_of_bounds",
+    "active",
+}
 
 
 # ------------------------------------------------------------------ reset infos
@@ -83,7 +91,7 @@ def test_record_episode_statistics_and_the_envs_metrics_side_by_side():
     env = RecordEpisodeStatistics(gymnasium.make(ENV_ID, **_short()))
     env.reset(seed=0)
     total = 0.0
-    for k in range(10):
+    for _k in range(10):
         _, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
         total += r
     assert trunc and not term
@@ -184,7 +192,7 @@ def test_fixed_agent_set_flies_the_same_episode_with_placeholders_for_the_ended_
 def test_fixed_agent_set_ends_when_every_agent_has_ended():
     env = formation_env.parallel_env("paper_open", action_type="thrust_torque", agent_set="fixed")
     env.reset(seed=0)
-    for k in range(200):  # zero thrust: every quadrotor hits the ground in the same step
+    for _k in range(200):  # zero thrust: every quadrotor hits the ground in the same step
         _, rew, term, trunc, infos = env.step({a: np.array([-1.0, 0, 0, 0]) for a in env.agents})
         if not env.agents:
             break

@@ -7,8 +7,8 @@ from scipy.integrate import solve_ivp
 from formation_env import dynamics as D
 from formation_env import kernels
 from formation_env import simulate as S
-from formation_env.kernels.records import RAW, Command, Vehicle, World
 from formation_env.config import FormationConfig
+from formation_env.kernels.records import RAW, Command, Vehicle, World
 
 P = D.QuadParams()
 
@@ -40,11 +40,15 @@ def test_derivative_matches_equations_written_out():
         m, ixx, iyy, izz, g = P.mass, P.ixx, P.iyy, P.izz, P.g
         c, sn = np.cos, np.sin
         expect = [
-            vx, vy, vz,
+            vx,
+            vy,
+            vz,
             (c(ph) * sn(th) * c(ps) + sn(ph) * sn(ps)) * u[0] / m,  # eq. 1
             (c(ph) * sn(th) * sn(ps) - sn(ph) * c(ps)) * u[0] / m,  # eq. 2
             -g + c(ph) * c(th) * u[0] / m,  # eq. 3
-            p, q, r,
+            p,
+            q,
+            r,
             q * r * (iyy - izz) / ixx + u[1] / ixx,  # eq. 4
             p * r * (izz - ixx) / iyy + u[2] / iyy,  # eq. 5
             p * q * (ixx - iyy) / izz + u[3] / izz,  # eq. 6
@@ -59,16 +63,20 @@ def test_step_agrees_with_solve_ivp_over_2_seconds_at_the_default_step():
         s0 = random_states(rng, 1)[0]
         s0[9:12] *= 0.5
         u = np.array([P.hover_thrust * rng.uniform(0.8, 1.3), *rng.normal(scale=0.01, size=3)])
-        ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 2.0), s0, method="DOP853",
-                        rtol=1e-12, atol=1e-12)
+        ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 2.0), s0, method="DOP853", rtol=1e-12, atol=1e-12)
         out = S.step(s0, u, P, dt=dt, substeps=int(round(2.0 / dt)))
         assert np.max(np.abs(out[:3] - ref.y[:3, -1])) < 1e-6, trial
         assert np.max(np.abs(out - ref.y[:, -1])) < 1e-5, trial
 
 
 def test_sincos_agrees_with_libm():
-    x = np.concatenate([np.linspace(-20.0, 20.0, 400_001), np.random.default_rng(5).uniform(-1e5, 1e5, 100_000),
-                        np.arange(-16, 17) * np.pi / 4])
+    x = np.concatenate(
+        [
+            np.linspace(-20.0, 20.0, 400_001),
+            np.random.default_rng(5).uniform(-1e5, 1e5, 100_000),
+            np.arange(-16, 17) * np.pi / 4,
+        ]
+    )
     s, c = D.sincos(x)
     assert np.abs(s - np.sin(x)).max() <= 2.3e-16 and np.abs(c - np.cos(x)).max() <= 2.3e-16
     big = np.abs(np.sin(x)) > 1e-3
@@ -96,7 +104,9 @@ def test_rk4_is_fourth_order():
     s0 = np.zeros(12)
     s0[9:12] = (1.0, -0.5, 0.3)
     u = np.array([P.hover_thrust * 1.1, 0.001, -0.002, 0.0005])
-    ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 1.0), s0, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
+    ref = solve_ivp(lambda t, x: D.derivative(x, u, P), (0.0, 1.0), s0, method="DOP853", rtol=1e-13, atol=1e-13).y[
+        :, -1
+    ]
     e1 = np.abs(S.step(s0, u, P, dt=0.04, substeps=25) - ref).max()
     e2 = np.abs(S.step(s0, u, P, dt=0.02, substeps=50) - ref).max()
     assert 10 < e1 / e2 < 24  # ~16 for fourth order
@@ -105,7 +115,7 @@ def test_rk4_is_fourth_order():
 def test_batch_equals_loop_bit_for_bit():
     rng = np.random.default_rng(2)
     s = random_states(rng, 4 * 5 * 3).reshape(4, 5, 3, 12)
-    u = (rng.normal(scale=0.05, size=(4, 5, 3, 4)) + [P.hover_thrust, 0, 0, 0])
+    u = rng.normal(scale=0.05, size=(4, 5, 3, 4)) + [P.hover_thrust, 0, 0, 0]
     batch = S.step(s, u, P, dt=0.02, substeps=7)
     assert batch.shape == (4, 5, 3, 12)
     for idx in np.ndindex(4, 5, 3):
@@ -130,11 +140,14 @@ def test_inputs_broadcast_and_are_not_modified():
     assert out.shape == (3, 12) and np.array_equal(s, before)
 
 
-@pytest.mark.parametrize("state,u,msg", [
-    (np.zeros(11), np.zeros(4), "state must have shape"),
-    (np.zeros(12), np.zeros(3), "u must have shape"),
-    (np.zeros((2, 12)), np.zeros((3, 4)), "do not broadcast"),
-])
+@pytest.mark.parametrize(
+    "state,u,msg",
+    [
+        (np.zeros(11), np.zeros(4), "state must have shape"),
+        (np.zeros(12), np.zeros(3), "u must have shape"),
+        (np.zeros((2, 12)), np.zeros((3, 4)), "do not broadcast"),
+    ],
+)
 def test_bad_shapes_raise(state, u, msg):
     with pytest.raises(ValueError, match=msg):
         D.derivative(state, u, P)

@@ -115,7 +115,7 @@ def test_spaces_and_observation_layout():
     np.testing.assert_array_equal(nb[:, 6], np.r_[np.ones(len(seen)), np.zeros(3 - len(seen))])
     np.testing.assert_allclose(nb[: len(seen), :3], rel[seen], atol=1e-6)
     np.testing.assert_allclose(nb[: len(seen), 3:6], state[1:, 3:6][seen] - state[0, 3:6], atol=1e-6)
-    assert np.all(nb[len(seen):] == 0)
+    assert np.all(nb[len(seen) :] == 0)
     assert env.state().shape == env.state_space.shape
 
 
@@ -208,15 +208,22 @@ def test_out_of_range_actions_are_clipped():
     assert all(np.array_equal(o1[a], o2[a]) for a in o1)
 
 
-@pytest.mark.parametrize("actions,error,match", [
-    ({"quad_0": [0, 0, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0]}, ValueError, r"quad_2 must have shape \(3,\)"),
-    ({"quad_0": [0, 0, np.nan], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, ValueError, "NaN or infinite"),
-    ({"quad_0": [0, np.inf, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, ValueError, "NaN or infinite"),
-    ({"quad_0": [0, 0, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0], "quad_9": [0, 0, 0]}, KeyError, "unknown agent 'quad_9'"),
-    ({"quad_0": [0, 0, 0], "quad_1": [0, 0, 0]}, ValueError, r"no action for live agent\(s\) \['quad_2'\]"),
-    ({"quad_0": "up", "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, TypeError, "numeric array"),
-    ([0, 0, 0], TypeError, "must be a dict"),
-])
+@pytest.mark.parametrize(
+    "actions,error,match",
+    [
+        ({"quad_0": [0, 0, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0]}, ValueError, r"quad_2 must have shape \(3,\)"),
+        ({"quad_0": [0, 0, np.nan], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, ValueError, "NaN or infinite"),
+        ({"quad_0": [0, np.inf, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, ValueError, "NaN or infinite"),
+        (
+            {"quad_0": [0, 0, 0], "quad_1": [0, 0, 0], "quad_2": [0, 0, 0], "quad_9": [0, 0, 0]},
+            KeyError,
+            "unknown agent 'quad_9'",
+        ),
+        ({"quad_0": [0, 0, 0], "quad_1": [0, 0, 0]}, ValueError, r"no action for live agent\(s\) \['quad_2'\]"),
+        ({"quad_0": "up", "quad_1": [0, 0, 0], "quad_2": [0, 0, 0]}, TypeError, "numeric array"),
+        ([0, 0, 0], TypeError, "must be a dict"),
+    ],
+)
 def test_bad_actions_raise_clear_errors(actions, error, match):
     env = formation_env.parallel_env()
     env.reset(seed=0)
@@ -226,24 +233,31 @@ def test_bad_actions_raise_clear_errors(actions, error, match):
     assert np.array_equal(env.core.state, before)  # nothing happened
 
 
-@pytest.mark.parametrize("kwargs,error,match", [
-    (dict(scenario="paper_foo"), ValueError, "unknown scenario 'paper_foo'; valid: .*paper_obstacle"),
-    (dict(num_agent=3), TypeError, r"unknown config key\(s\) \['num_agent'\]; valid keys: .*num_agents"),
-    (dict(obstacles=[(-1.93, 0.0, 0.3)]), ValueError, "overlaps the start position of quad_0"),
-    (dict(ctrl_dt=0.05, sim_dt=0.02), ValueError, "whole multiple of sim_dt"),
-    (dict(action_type="velocity"), ValueError, r"unknown action_type 'velocity'; valid: \[.position., .thrust_torque., .apf_residual.\]"),
-    (dict(num_agents=0), ValueError, "num_agents must be a positive integer"),
-    (dict(residual_base="los"), ValueError, r"unknown residual_base 'los'; valid: \('apf', 'apf_los'\)"),
-    (dict(residual_gate="always"), ValueError, r"unknown residual_gate 'always'; valid: \('search', 'diverted'\)"),
-    (dict(formation="star"), ValueError, "unknown formation 'star'"),
-    (dict(formation_spacing=0.2), ValueError, "closer than two quadrotor radii"),
-    (dict(sensing_radius=-1.0), ValueError, "sensing_radius must be"),
-    (dict(reward=dict(colision=1.0)), TypeError, r"unknown reward key\(s\) \['colision'\]"),
-    (dict(render_mode="pixels"), ValueError, "unknown render_mode 'pixels'"),
-    (dict(altitude=9.0), ValueError, "outside the bounds"),
-    (dict(num_neighbors=5), ValueError, r"num_neighbors must be in \[0, 2\]"),
-    (dict(episode_seconds=0.01), ValueError, "shorter than one agent step"),
-])
+@pytest.mark.parametrize(
+    "kwargs,error,match",
+    [
+        (dict(scenario="paper_foo"), ValueError, "unknown scenario 'paper_foo'; valid: .*paper_obstacle"),
+        (dict(num_agent=3), TypeError, r"unknown config key\(s\) \['num_agent'\]; valid keys: .*num_agents"),
+        (dict(obstacles=[(-1.93, 0.0, 0.3)]), ValueError, "overlaps the start position of quad_0"),
+        (dict(ctrl_dt=0.05, sim_dt=0.02), ValueError, "whole multiple of sim_dt"),
+        (
+            dict(action_type="velocity"),
+            ValueError,
+            r"unknown action_type 'velocity'; valid: \[.position., .thrust_torque., .apf_residual.\]",
+        ),
+        (dict(num_agents=0), ValueError, "num_agents must be a positive integer"),
+        (dict(residual_base="los"), ValueError, r"unknown residual_base 'los'; valid: \('apf', 'apf_los'\)"),
+        (dict(residual_gate="always"), ValueError, r"unknown residual_gate 'always'; valid: \('search', 'diverted'\)"),
+        (dict(formation="star"), ValueError, "unknown formation 'star'"),
+        (dict(formation_spacing=0.2), ValueError, "closer than two quadrotor radii"),
+        (dict(sensing_radius=-1.0), ValueError, "sensing_radius must be"),
+        (dict(reward=dict(colision=1.0)), TypeError, r"unknown reward key\(s\) \['colision'\]"),
+        (dict(render_mode="pixels"), ValueError, "unknown render_mode 'pixels'"),
+        (dict(altitude=9.0), ValueError, "outside the bounds"),
+        (dict(num_neighbors=5), ValueError, r"num_neighbors must be in \[0, 2\]"),
+        (dict(episode_seconds=0.01), ValueError, "shorter than one agent step"),
+    ],
+)
 def test_bad_configs_raise_clear_errors(kwargs, error, match):
     with pytest.raises(error, match=match):
         formation_env.parallel_env(**kwargs)
@@ -262,7 +276,9 @@ def test_random_flight_never_returns_nan():
         for ep in range(3):
             obs, _ = env.reset(seed=ep)
             while env.agents:
-                obs, rew, term, trunc, info = env.step({a: rng.uniform(-1, 1, env.action_space(a).shape) for a in env.agents})
+                obs, rew, term, trunc, info = env.step(
+                    {a: rng.uniform(-1, 1, env.action_space(a).shape) for a in env.agents}
+                )
                 for a in obs:
                     assert env.observation_space(a).contains(obs[a]) and np.isfinite(rew[a])
                 assert np.all(np.isfinite(env.state()))

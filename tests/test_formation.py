@@ -78,8 +78,10 @@ def test_collision_geometry_in_the_step():
     obs, rew, term, trunc, info = env.step({a: np.zeros(3) for a in env.agents})
     p = env.core.state[0, :, :2]
     expect = np.linalg.norm(p - [3.0, 0.0], axis=1) - 0.3 - 0.15
-    others = [np.min([np.linalg.norm(env.core.state[0, i, :3] - env.core.state[0, j, :3]) for j in range(3) if j != i])
-              - 0.3 for i in range(3)]
+    others = [
+        np.min([np.linalg.norm(env.core.state[0, i, :3] - env.core.state[0, j, :3]) for j in range(3) if j != i]) - 0.3
+        for i in range(3)
+    ]
     for i, a in enumerate(env.possible_agents):
         assert info[a]["clearance"] == pytest.approx(min(expect[i], others[i]), abs=0.02)
         assert not (info[a]["agent_collision"] or info[a]["crashed"] or info[a]["obstacle_collision"])

@@ -9,8 +9,17 @@ import pytest
 
 from baselines import evaluate as ev
 from baselines import reference_scores as refs
-from baselines.sb3_policy import (ModelFileError, ModelFileNotFoundError, SB3Policy, load_meta, load_model,
-                                  meta_path, norm_path, save_model, write_meta)
+from baselines.sb3_policy import (
+    ModelFileError,
+    ModelFileNotFoundError,
+    SB3Policy,
+    load_meta,
+    load_model,
+    meta_path,
+    norm_path,
+    save_model,
+    write_meta,
+)
 from baselines.train_sb3 import ENV_DEFAULTS
 from formation_env import make_config
 
@@ -26,8 +35,7 @@ def saved(tmp_path_factory):
     from formation_env.sb3 import make_vec_env
 
     venv = make_vec_env(1, "paper_obstacle", **ENV_DEFAULTS)
-    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=24, seed=0, device="cpu",
-                policy_kwargs=dict(net_arch=[8]))
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=24, seed=0, device="cpu", policy_kwargs=dict(net_arch=[8]))
     d = venv.observation_space.shape[0]
     path = str(tmp_path_factory.mktemp("model") / "tiny.zip")
     save_model(model, path, {"algo": "ppo", "env": dict(ENV_DEFAULTS)}, obs_norm=(np.full(d, 0.5), np.full(d, 2.0)))
@@ -99,16 +107,19 @@ def test_a_zip_of_another_save_is_named(model, saved, tmp_path):
         load_model(model)
 
 
-@pytest.mark.parametrize("case, match", [
-    ("missing", r"has no .*m\.json"),
-    ("not json", r"m\.json: not valid JSON"),
-    ("a list", r"m\.json: must hold a JSON object"),
-    ("no algo", r"m\.json: no 'algo'"),
-    ("no env", r"m\.json: no 'env'"),
-    ("env not a dict", r"m\.json: 'env' must be an object"),
-    ("unknown algo", r"m\.json: unknown algo 'dqn'"),
-    ("wrong algo", r"m\.json: names algo 'sac' but .*m\.zip holds a PPO model"),
-])
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ("missing", r"has no .*m\.json"),
+        ("not json", r"m\.json: not valid JSON"),
+        ("a list", r"m\.json: must hold a JSON object"),
+        ("no algo", r"m\.json: no 'algo'"),
+        ("no env", r"m\.json: no 'env'"),
+        ("env not a dict", r"m\.json: 'env' must be an object"),
+        ("unknown algo", r"m\.json: unknown algo 'dqn'"),
+        ("wrong algo", r"m\.json: names algo 'sac' but .*m\.zip holds a PPO model"),
+    ],
+)
 def test_a_broken_json_is_named(model, case, match):
     if case == "missing":
         os.remove(meta_path(model))
@@ -117,23 +128,36 @@ def test_a_broken_json_is_named(model, case, match):
     elif case == "a list":
         open(meta_path(model), "w").write("[1, 2]")
     else:
-        rewrite_meta(model, **{"no algo": {"algo": None}, "no env": {"env": None}, "env not a dict": {"env": [1]},
-                               "unknown algo": {"algo": "dqn"}, "wrong algo": {"algo": "sac"}}[case])
+        rewrite_meta(
+            model,
+            **{
+                "no algo": {"algo": None},
+                "no env": {"env": None},
+                "env not a dict": {"env": [1]},
+                "unknown algo": {"algo": "dqn"},
+                "wrong algo": {"algo": "sac"},
+            }[case],
+        )
     with pytest.raises(ModelFileError, match=match) as e:
         load_model(model)
     assert isinstance(e.value, ValueError)
     assert isinstance(e.value, FileNotFoundError) == (case == "missing")
 
 
-@pytest.mark.parametrize("arrays, match", [
-    (lambda d: dict(mean=np.zeros(5), var=np.ones(5)), r"mean has shape \(5,\) but the model observes \({d},\)"),
-    (lambda d: dict(mean=np.zeros(d)), r"holds \['mean'\]; expected exactly \['mean', 'var'\]"),
-    (lambda d: dict(mean=np.zeros(d), var=np.ones(d), std=np.ones(d)),
-     r"holds \['mean', 'std', 'var'\]; expected exactly"),
-    (lambda d: dict(mean=np.r_[np.nan, np.zeros(d - 1)], var=np.ones(d)), r"mean must be finite"),
-    (lambda d: dict(mean=np.zeros(d), var=np.r_[np.inf, np.ones(d - 1)]), r"var must be finite"),
-    (lambda d: dict(mean=np.zeros(d), var=-np.ones(d)), r"var has negative entries"),
-])
+@pytest.mark.parametrize(
+    "arrays, match",
+    [
+        (lambda d: dict(mean=np.zeros(5), var=np.ones(5)), r"mean has shape \(5,\) but the model observes \({d},\)"),
+        (lambda d: dict(mean=np.zeros(d)), r"holds \['mean'\]; expected exactly \['mean', 'var'\]"),
+        (
+            lambda d: dict(mean=np.zeros(d), var=np.ones(d), std=np.ones(d)),
+            r"holds \['mean', 'std', 'var'\]; expected exactly",
+        ),
+        (lambda d: dict(mean=np.r_[np.nan, np.zeros(d - 1)], var=np.ones(d)), r"mean must be finite"),
+        (lambda d: dict(mean=np.zeros(d), var=np.r_[np.inf, np.ones(d - 1)]), r"var must be finite"),
+        (lambda d: dict(mean=np.zeros(d), var=-np.ones(d)), r"var has negative entries"),
+    ],
+)
 def test_broken_normalisation_statistics_are_named(model, arrays, match):
     with np.load(norm_path(model)) as z:
         d = z["mean"].shape[0]

@@ -22,8 +22,11 @@ def _outputs(nb):
 
 
 def _pngs(nb):
-    return [base64.b64decode(o["data"]["image/png"]) for o in _outputs(nb)
-            if o.get("output_type") == "display_data" and "image/png" in o.get("data", {})]
+    return [
+        base64.b64decode(o["data"]["image/png"])
+        for o in _outputs(nb)
+        if o.get("output_type") == "display_data" and "image/png" in o.get("data", {})
+    ]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -32,8 +35,9 @@ def test_stored_outputs_are_complete_and_light(name):
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert all(c.get("execution_count") for c in code), f"{name}: stored without outputs (run `make notebooks`)"
     assert not [o for o in _outputs(nb) if o.get("output_type") == "error"]
-    assert not [o for o in _outputs(nb) if o.get("output_type") == "stream" and o.get("name") == "stderr"], \
+    assert not [o for o in _outputs(nb) if o.get("output_type") == "stream" and o.get("name") == "stderr"], (
         f"{name}: warnings or progress bars stored in the outputs"
+    )
     pngs = _pngs(nb)
     assert pngs and all(p.startswith(b"\x89PNG") and len(p) < MAX_PNG_BYTES for p in pngs), [len(p) for p in pngs]
     assert not [c for c in nb.cells if "execution" in c.metadata], f"{name}: execution timings stored"
@@ -55,16 +59,21 @@ def test_notebook_executes_and_matches_its_stored_outputs(name, tmp_path):
 def test_key_numbers_parse_and_compare():
     nb = nbformat.v4.new_notebook()
     nb.cells = [nbformat.v4.new_code_cell("")]
-    nb.cells[0].outputs = [nbformat.v4.new_output(
-        "stream", name="stdout",
-        text="table\n[key] Fig. 8 | success: 1.00 [0.84, 1.00] | RMSE (m): 0.333\n[key] seeds: 20/20\nnot a key: 3\n")]
+    nb.cells[0].outputs = [
+        nbformat.v4.new_output(
+            "stream",
+            name="stdout",
+            text="table\n[key] Fig. 8 | success: 1.00 [0.84, 1.00] | RMSE (m): 0.333\n[key] seeds: 20/20\nnot a key: 3\n",
+        )
+    ]
     keys = nbexec.key_numbers(nb)
     assert keys == {"Fig. 8 / success": "1.00", "Fig. 8 / RMSE (m)": "0.333", "seeds": "20/20"}
     assert nbexec.compare_keys(keys, dict(keys)) == []
     # One unit of the last printed digit is a rounding edge; more is a change.
     assert nbexec.compare_keys(keys, {**keys, "Fig. 8 / RMSE (m)": "0.334"}) == []
     assert nbexec.compare_keys(keys, {**keys, "Fig. 8 / RMSE (m)": "0.336"}) == [
-        "Fig. 8 / RMSE (m): stored '0.333', fresh '0.336'"]
+        "Fig. 8 / RMSE (m): stored '0.333', fresh '0.336'"
+    ]
     assert nbexec.compare_keys(keys, {**keys, "seeds": "19/20"}) == ["seeds: stored '20/20', fresh '19/20'"]
     missing = dict(keys)
     del missing["seeds"]

@@ -14,8 +14,11 @@ SEEDS = range(20)
 @pytest.fixture(scope="module")
 def runs():
     out = {}
-    for key, scenario, cls in (("fig8", "paper_open", PDPolicy), ("fig9", "paper_obstacle", PDPolicy),
-                               ("fig10", "paper_obstacle", APFPDPolicy)):
+    for key, scenario, cls in (
+        ("fig8", "paper_open", PDPolicy),
+        ("fig9", "paper_obstacle", PDPolicy),
+        ("fig10", "paper_obstacle", APFPDPolicy),
+    ):
         cfg = make_config(scenario)
         out[key] = (cfg, run_episodes(cls(cfg), cfg, SEEDS, record=True))
     return out
@@ -115,7 +118,9 @@ def test_apf_residual_observes_the_setpoint_it_corrects():
     saw_near = False
     for _ in range(120):
         base, near = apf_setpoint(obs, layout, cfg.quad_radius, cfg.apf, lead_time(cfg.gains), True)
-        assert np.array_equal(obs[..., g][..., :3], base.astype(np.float32)) and np.array_equal(obs[..., g][..., 3], near)
+        assert np.array_equal(obs[..., g][..., :3], base.astype(np.float32)) and np.array_equal(
+            obs[..., g][..., 3], near
+        )
         saw_near |= bool(near[core.alive].any())
         r = core.step(np.zeros(core.alive.shape + (3,)))
         obs = r.obs
@@ -132,8 +137,10 @@ def test_diverted_gate_acts_where_the_search_leaves_the_course_to_the_slot():
     from formation_env.core import FormationCore
     from formation_env.guidance import lead_time, led_target
 
-    cfgs = {gate: make_config("waypoints", action_type="apf_residual", residual_gate=gate, num_neighbors=2)
-            for gate in ("search", "diverted")}
+    cfgs = {
+        gate: make_config("waypoints", action_type="apf_residual", residual_gate=gate, num_neighbors=2)
+        for gate in ("search", "diverted")
+    }
     cores = {gate: FormationCore(cfg, 4) for gate, cfg in cfgs.items()}
     obs = {gate: core.reset(seeds=range(4)) for gate, core in cores.items()}
     g = cfgs["search"].observation_layout.guidance_slice

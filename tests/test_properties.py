@@ -7,8 +7,8 @@ Profiles (tests/conftest.py): "ci" by default; ``HYPOTHESIS_PROFILE=thorough`` f
 examples (docs/reliability.md).
 """
 
-import re
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -31,14 +31,22 @@ JUNK = st.sampled_from([None, True, False, "1", "", [], (), {}, 1j, np.bool_(Tru
 def number(lo: float, hi: float) -> st.SearchStrategy:
     """Mostly plausible numbers in [lo, hi] (Python and numpy), sometimes anything at all."""
     plausible = st.floats(lo, hi)
-    return st.one_of(plausible, plausible, plausible.map(np.float64), plausible.map(np.float32),
-                     st.integers(int(np.ceil(lo)), int(np.floor(hi))) if np.floor(hi) >= np.ceil(lo) else plausible,
-                     st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12), JUNK)
+    return st.one_of(
+        plausible,
+        plausible,
+        plausible.map(np.float64),
+        plausible.map(np.float32),
+        st.integers(int(np.ceil(lo)), int(np.floor(hi))) if np.floor(hi) >= np.ceil(lo) else plausible,
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-(10**12), 10**12),
+        JUNK,
+    )
 
 
 def count(lo: int, hi: int) -> st.SearchStrategy:
-    return st.one_of(st.integers(lo, hi), st.integers(lo, hi).map(np.int64), st.integers(-3, 10**5),
-                     st.floats(lo, hi), JUNK)
+    return st.one_of(
+        st.integers(lo, hi), st.integers(lo, hi).map(np.int64), st.integers(-3, 10**5), st.floats(lo, hi), JUNK
+    )
 
 
 def pair(lo: float, hi: float) -> st.SearchStrategy:
@@ -46,15 +54,20 @@ def pair(lo: float, hi: float) -> st.SearchStrategy:
 
 
 def rows(width: int, lo: float, hi: float) -> st.SearchStrategy:
-    row = st.one_of(st.lists(st.floats(lo, hi), min_size=width, max_size=width),
-                    st.lists(number(lo, hi), min_size=width - 1, max_size=width + 1))
+    row = st.one_of(
+        st.lists(st.floats(lo, hi), min_size=width, max_size=width),
+        st.lists(number(lo, hi), min_size=width - 1, max_size=width + 1),
+    )
     return st.one_of(st.lists(row, max_size=5), JUNK)
 
 
 def nested(cls, lo: float, hi: float) -> st.SearchStrategy:
     names = [f.name for f in dataclasses.fields(cls)]
-    return st.one_of(st.dictionaries(st.sampled_from(names), number(lo, hi), max_size=3),
-                     st.dictionaries(st.sampled_from(names + ["bogus"]), number(lo, hi), max_size=2), JUNK)
+    return st.one_of(
+        st.dictionaries(st.sampled_from(names), number(lo, hi), max_size=3),
+        st.dictionaries(st.sampled_from(names + ["bogus"]), number(lo, hi), max_size=2),
+        JUNK,
+    )
 
 
 def _bounds() -> st.SearchStrategy:
@@ -64,8 +77,9 @@ def _bounds() -> st.SearchStrategy:
 
 VALUES = {
     "num_agents": count(1, 8),
-    "formation": st.one_of(st.sampled_from(["triangle", "line", "column", "v", "diamond", "circle", "grid", "star"]),
-                           rows(2, -4, 4)),
+    "formation": st.one_of(
+        st.sampled_from(["triangle", "line", "column", "v", "diamond", "circle", "grid", "star"]), rows(2, -4, 4)
+    ),
     "formation_spacing": number(0.2, 3.0),
     "altitude": number(0.2, 3.8),
     "leader_path": st.one_of(st.sampled_from(["line", "circle", "zigzag", "spiral"]), rows(2, -5, 15)),
@@ -137,8 +151,21 @@ def test_any_config_flies_or_raises_a_config_error_naming_the_field(drawn, seed)
         assert names_a_field(str(e), kw) or "obstacle generator of scenario" in str(e), str(e)
 
 
-DTYPES = [np.int8, np.int16, np.int64, np.uint8, np.uint32, np.float16, np.float32, np.float64, np.complex64,
-          np.complex128, np.bool_, np.dtype("U3"), np.dtype(object)]
+DTYPES = [
+    np.int8,
+    np.int16,
+    np.int64,
+    np.uint8,
+    np.uint32,
+    np.float16,
+    np.float32,
+    np.float64,
+    np.complex64,
+    np.complex128,
+    np.bool_,
+    np.dtype("U3"),
+    np.dtype(object),
+]
 
 
 @st.composite
@@ -194,8 +221,15 @@ def test_parallel_env_actions_fly_or_raise_an_action_error_naming_the_agent(per_
         env.step(actions)
 
 
-SEEDS = st.one_of(st.none(), st.integers(-2**70, 2**70), st.integers(0, 2**63 - 1).map(np.int64),
-                  st.integers(0, 255).map(np.uint8), st.floats(), st.booleans(), st.text(max_size=3))
+SEEDS = st.one_of(
+    st.none(),
+    st.integers(-(2**70), 2**70),
+    st.integers(0, 2**63 - 1).map(np.int64),
+    st.integers(0, 255).map(np.uint8),
+    st.floats(),
+    st.booleans(),
+    st.text(max_size=3),
+)
 _GYM, _VEC, _SB3 = FormationGymEnv("paper_open"), FormationVectorEnv(2, "paper_open"), make_vec_env(2, "paper_open")
 
 

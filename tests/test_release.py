@@ -3,6 +3,7 @@ release needs (the wheel itself is built and installed by .ci/wheel_smoke.sh).""
 
 import importlib.metadata
 import re
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -35,8 +36,17 @@ def test_changelog_has_the_version():
 
 def test_metadata_is_complete():
     project = PYPROJECT["project"]
-    for field in ("name", "description", "readme", "requires-python", "license", "authors", "keywords",
-                  "classifiers", "dependencies"):
+    for field in (
+        "name",
+        "description",
+        "readme",
+        "requires-python",
+        "license",
+        "authors",
+        "keywords",
+        "classifiers",
+        "dependencies",
+    ):
         assert project.get(field), f"pyproject [project] has no {field}"
     assert project["license"] == "MIT" and (ROOT / "LICENSE").exists()
     assert not [c for c in project["classifiers"] if c.startswith("License ::")]  # SPDX expression instead

@@ -16,7 +16,6 @@ from baselines import compare as cmp
 from baselines import evaluate as ev
 from baselines.registry import make_policy
 from formation_env import render as R
-from formation_env.core import FormationCore
 from formation_env.scenarios import make_config
 from formation_env.vector import FormationVectorEnv
 
@@ -59,8 +58,9 @@ def test_frame_size_dtype_and_determinism():
 
 
 def test_frame_shows_quadrotors_in_their_colours_at_their_positions():
-    opts = R.RenderOptions(width=1100, side_view=False, show_metrics=False, show_legend=False, show_velocity=False,
-                           label_agents_up_to=0)
+    opts = R.RenderOptions(
+        width=1100, side_view=False, show_metrics=False, show_legend=False, show_velocity=False, label_agents_up_to=0
+    )
     env = formation_env.parallel_env("paper_open", render_mode="rgb_array", render_options=opts)
     env.reset(seed=0)
     frame = env.render()
@@ -81,8 +81,14 @@ def test_options_change_what_is_drawn():
     env = formation_env.parallel_env("paper_obstacle", render_mode="rgb_array", render_options=SMALL)
     env.reset(seed=1)
     base = env.render()
-    for change in (dict(show_sensing=True), dict(label_agents_up_to=0), dict(show_legend=False),
-                   dict(title="APF + PD"), dict(background=(250, 250, 240)), dict(resample="box")):
+    for change in (
+        dict(show_sensing=True),
+        dict(label_agents_up_to=0),
+        dict(show_legend=False),
+        dict(title="APF + PD"),
+        dict(background=(250, 250, 240)),
+        dict(resample="box"),
+    ):
         env.render_options = SMALL.replace(**change)
         f = env.render()
         assert f.shape == base.shape and not np.array_equal(f, base), change
@@ -90,8 +96,15 @@ def test_options_change_what_is_drawn():
 
 def test_hundreds_of_quadrotors():
     env = formation_env.parallel_env(
-        "paper_open", render_mode="rgb_array", render_options=SMALL, num_agents=256, formation="grid",
-        formation_spacing=1.0, start="slots", bounds=dict(x=(-12.0, 36.0), y=(-12.0, 12.0), z=(0.0, 4.0)))
+        "paper_open",
+        render_mode="rgb_array",
+        render_options=SMALL,
+        num_agents=256,
+        formation="grid",
+        formation_spacing=1.0,
+        start="slots",
+        bounds=dict(x=(-12.0, 36.0), y=(-12.0, 12.0), z=(0.0, 4.0)),
+    )
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == R.frame_shape(env.config, SMALL) == (100 + 60, 200, 3)
@@ -100,13 +113,25 @@ def test_hundreds_of_quadrotors():
     assert max(near) < 40
 
 
-@pytest.mark.parametrize("bad, field", [
-    (dict(width=63), "width"), (dict(width=301), "width"), (dict(supersample=0), "supersample"),
-    (dict(supersample=1.5), "supersample"), (dict(side_height=10), "side_height"), (dict(trail_seconds=-1), "trail_seconds"),
-    (dict(velocity_seconds=float("inf")), "velocity_seconds"), (dict(background=(300, 0, 0)), "background"),
-    (dict(obstacle="grey"), "obstacle"), (dict(palette=()), "palette"), (dict(palette=[(1, 2)]), "palette[0]"),
-    (dict(resample="cubic"), "resample"), (dict(show_legend="yes"), "show_legend"), (dict(font_size=2), "font_size"),
-])
+@pytest.mark.parametrize(
+    "bad, field",
+    [
+        (dict(width=63), "width"),
+        (dict(width=301), "width"),
+        (dict(supersample=0), "supersample"),
+        (dict(supersample=1.5), "supersample"),
+        (dict(side_height=10), "side_height"),
+        (dict(trail_seconds=-1), "trail_seconds"),
+        (dict(velocity_seconds=float("inf")), "velocity_seconds"),
+        (dict(background=(300, 0, 0)), "background"),
+        (dict(obstacle="grey"), "obstacle"),
+        (dict(palette=()), "palette"),
+        (dict(palette=[(1, 2)]), "palette[0]"),
+        (dict(resample="cubic"), "resample"),
+        (dict(show_legend="yes"), "show_legend"),
+        (dict(font_size=2), "font_size"),
+    ],
+)
 def test_bad_render_options_raise(bad, field):
     with pytest.raises(ValueError, match=re.escape(f"RenderOptions.{field} = ") + ".* is invalid; valid"):
         R.RenderOptions(**bad)
@@ -123,8 +148,9 @@ def test_bad_render_options_at_the_env():
 
 
 def test_vector_env_frames_and_fps():
-    envs = FormationVectorEnv(2, "paper_obstacle", render_mode="rgb_array", render_options=SMALL,
-                              action_type="thrust_torque")
+    envs = FormationVectorEnv(
+        2, "paper_obstacle", render_mode="rgb_array", render_options=SMALL, action_type="thrust_torque"
+    )
     envs.reset(seed=0)
     frames = envs.render()
     assert frames.shape == (2, 170, 200, 3) and frames.dtype == np.uint8
@@ -159,8 +185,9 @@ def test_rendering_does_not_change_the_trajectory():
 def test_evaluate_video_leaves_scores_unchanged_and_writes_one_video_per_episode(tmp_path):
     kw = dict(episode_seconds=3.0)
     plain = ev.evaluate("apf", "paper_obstacle", 3, seed=2, **kw)
-    res = ev.evaluate("apf", "paper_obstacle", 3, seed=2, video_dir=str(tmp_path), video_episodes=2,
-                      render_options=SMALL, **kw)
+    res = ev.evaluate(
+        "apf", "paper_obstacle", 3, seed=2, video_dir=str(tmp_path), video_episodes=2, render_options=SMALL, **kw
+    )
     assert res["episodes"] == plain["episodes"]
     assert [v["seed"] for v in res["videos"]] == [2, 3]
     assert sorted(os.listdir(tmp_path)) == ["apf_paper_obstacle_seed2.mp4", "apf_paper_obstacle_seed3.mp4"]
@@ -175,8 +202,9 @@ def test_recorder_frames_match_the_env_frames():
     frames = R.FrameList()
     rec = R.EpisodeRecorder({11: frames}, SMALL)
     ev.run_episodes(make_policy("apf", cfg), cfg, [10, 11, 12], recorder=rec)
-    env = formation_env.parallel_env("paper_obstacle", render_mode="rgb_array", render_options=SMALL,
-                                     episode_seconds=1.0)
+    env = formation_env.parallel_env(
+        "paper_obstacle", render_mode="rgb_array", render_options=SMALL, episode_seconds=1.0
+    )
     policy = make_policy("apf", env)
     obs, _ = env.reset(seed=11)
     mine = [env.render()]
@@ -199,8 +227,9 @@ def test_recorder_frame_dt_samples_episode_time():
 
 # ------------------------------------------------------------------------------------------- videos
 def test_record_episode_writes_an_mp4_with_a_frame_per_step(tmp_path):
-    env = formation_env.parallel_env("paper_obstacle", render_mode="rgb_array", render_options=SMALL,
-                                     episode_seconds=2.0)
+    env = formation_env.parallel_env(
+        "paper_obstacle", render_mode="rgb_array", render_options=SMALL, episode_seconds=2.0
+    )
     path = str(tmp_path / "ep.mp4")
     n = R.record_episode(env, make_policy("apf", env), path, seed=0)
     assert n == 21  # the reset and 20 steps of 0.1 s
@@ -212,8 +241,13 @@ def test_record_episode_writes_an_mp4_with_a_frame_per_step(tmp_path):
 
 
 def test_record_episode_gymnasium_env_and_gif(tmp_path):
-    env = gymnasium.make("formation_env/Formation-v0", scenario="paper_obstacle", render_mode="rgb_array",
-                         render_options=SMALL, episode_seconds=1.0)
+    env = gymnasium.make(
+        "formation_env/Formation-v0",
+        scenario="paper_obstacle",
+        render_mode="rgb_array",
+        render_options=SMALL,
+        episode_seconds=1.0,
+    )
     path = str(tmp_path / "ep.gif")
     n = R.record_episode(env, lambda obs: np.zeros(env.action_space.shape, np.float32), path, seed=0)
     assert n == 11
@@ -266,10 +300,17 @@ def test_video_writer_checks_its_input(tmp_path):
 
 
 def test_gymnasium_record_video(tmp_path):
-    env = gymnasium.make("formation_env/Formation-v0", scenario="paper_obstacle", render_mode="rgb_array",
-                         render_options=SMALL, episode_seconds=1.5)
+    env = gymnasium.make(
+        "formation_env/Formation-v0",
+        scenario="paper_obstacle",
+        render_mode="rgb_array",
+        render_options=SMALL,
+        episode_seconds=1.5,
+    )
     assert env.metadata["render_fps"] == pytest.approx(10.0)  # 1 / agent_dt
-    env = gymnasium.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
+    env = gymnasium.wrappers.RecordVideo(
+        env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True
+    )
     env.reset(seed=0)
     steps = 0
     with warnings.catch_warnings():
@@ -289,12 +330,15 @@ def test_gymnasium_record_video(tmp_path):
 
 
 # --------------------------------------------------------------------------------------- the CLIs
-@pytest.mark.parametrize("args, message", [
-    (["--video-episodes", "2"], "--video-episodes needs --video DIR"),
-    (["--video", "{tmp}", "--video-episodes", "0"], r"--video-episodes must be from 1 to --episodes \(3\), got 0"),
-    (["--video", "{tmp}", "--video-episodes", "4"], r"--video-episodes must be from 1 to --episodes \(3\), got 4"),
-    (["--video", "{tmp}/file.txt"], "exists and is not a folder"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--video-episodes", "2"], "--video-episodes needs --video DIR"),
+        (["--video", "{tmp}", "--video-episodes", "0"], r"--video-episodes must be from 1 to --episodes \(3\), got 0"),
+        (["--video", "{tmp}", "--video-episodes", "4"], r"--video-episodes must be from 1 to --episodes \(3\), got 4"),
+        (["--video", "{tmp}/file.txt"], "exists and is not a folder"),
+    ],
+)
 def test_evaluate_video_arguments_checked_up_front(tmp_path, capsys, args, message):
     (tmp_path / "file.txt").write_text("")
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
@@ -317,18 +361,21 @@ def test_compare_side_by_side(tmp_path):
         assert im.n_frames == 11  # Pillow merges the held (identical) frames into the last, shown 1.1 s
         im.seek(10)
         assert im.info["duration"] == 1100
-    mp4 = cmp.compare(["apf", "pd"], "paper_obstacle", 3, str(tmp_path / "c.mp4"), width=160, speed=1.0,
-                      episode_seconds=1.0)
+    mp4 = cmp.compare(
+        ["apf", "pd"], "paper_obstacle", 3, str(tmp_path / "c.mp4"), width=160, speed=1.0, episode_seconds=1.0
+    )
     assert mp4["frames"] == 11 + 10 and _frame_count(mp4["path"])[0] == 21
 
 
 def test_compare_cli_rejects_bad_arguments(tmp_path, capsys):
-    for args, message in ((["--policies", "apf"], "needs at least two"),
-                          (["--policies", "apf,magic"], "unknown policy 'magic'"),
-                          (["--policies", "apf,nowhere.zip"], "saved model 'nowhere.zip' not found"),
-                          (["--policies", "apf,pd", "--labels", "a"], "2 policies need 2 labels"),
-                          (["--policies", "apf,pd", "--width", "99"], "--width must be an even number"),
-                          (["--policies", "apf,pd", "--colors", "300"], "--colors must be from 2 to 255")):
+    for args, message in (
+        (["--policies", "apf"], "needs at least two"),
+        (["--policies", "apf,magic"], "unknown policy 'magic'"),
+        (["--policies", "apf,nowhere.zip"], "saved model 'nowhere.zip' not found"),
+        (["--policies", "apf,pd", "--labels", "a"], "2 policies need 2 labels"),
+        (["--policies", "apf,pd", "--width", "99"], "--width must be an even number"),
+        (["--policies", "apf,pd", "--colors", "300"], "--colors must be from 2 to 255"),
+    ):
         with pytest.raises(SystemExit):
             cmp.main(args + ["--out", str(tmp_path / "x.gif")])
         assert message in capsys.readouterr().err

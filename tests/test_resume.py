@@ -19,10 +19,31 @@ from baselines.train_sb3 import list_checkpoints, main, read_checkpoint
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # 6 slots (2 formations of 3), rollouts of 96 transitions, 6-second episodes (short evaluations):
 # an evaluation at 402, a checkpoint at 672 (the first rollout start past 600), the end at 1,536.
-RUN = ["--algo", "ppo", "--scenario", "train_mix", "--timesteps", "1500", "--num-envs", "2", "--seed", "3",
-       "--eval-every", "400", "--eval-episodes", "2", "--eval-scenarios", "wall", "--checkpoint-every", "600",
-       "--env", '{"episode_seconds": 6}', "--hyper", '{"n_steps": 16, "batch_size": 96, "n_epochs": 2}',
-       "--no-progress"]
+RUN = [
+    "--algo",
+    "ppo",
+    "--scenario",
+    "train_mix",
+    "--timesteps",
+    "1500",
+    "--num-envs",
+    "2",
+    "--seed",
+    "3",
+    "--eval-every",
+    "400",
+    "--eval-episodes",
+    "2",
+    "--eval-scenarios",
+    "wall",
+    "--checkpoint-every",
+    "600",
+    "--env",
+    '{"episode_seconds": 6}',
+    "--hyper",
+    '{"n_steps": 16, "batch_size": 96, "n_epochs": 2}',
+    "--no-progress",
+]
 
 
 def params(path):
@@ -36,8 +57,12 @@ def same_params(a, b):
 
 def kill_after_first_checkpoint(out, timeout=300.0):
     """Start the run in a subprocess; SIGKILL it as soon as its first checkpoint is on disk."""
-    proc = subprocess.Popen([sys.executable, "-m", "baselines.train_sb3", *RUN, "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "baselines.train_sb3", *RUN, "--out", str(out)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + timeout  # a cap against a hung test, not a speed assertion
     try:
         while not list_checkpoints(str(out)) and proc.poll() is None and time.monotonic() < deadline:
@@ -79,7 +104,8 @@ def test_a_killed_run_resumes_to_the_uninterrupted_end(tmp_path, capsys):
     assert same_params(killed / "model.zip", whole / "model.zip")  # the same run, to the bit
     assert same_params(killed / "best_model.zip", whole / "best_model.zip")
     assert json.loads((killed / "best_model.json").read_text())["selected_score"] == max(
-        r["score"] for r in mk["eval_history"])
+        r["score"] for r in mk["eval_history"]
+    )
 
     # Settings come from the run: a flag that differs is refused, one that agrees is not.
     with pytest.raises(SystemExit) as e:
@@ -101,10 +127,29 @@ def test_a_killed_run_resumes_to_the_uninterrupted_end(tmp_path, capsys):
 def test_sac_resumes_with_its_replay_buffer(tmp_path):
     """An off-policy run: the replay buffer (filled to 100 of its 130 rows at the checkpoint, full before the end)
     and the random generators come back with the model."""
-    run = ["--algo", "sac", "--scenario", "paper_obstacle", "--timesteps", "480", "--num-envs", "1",
-           "--seed", "1", "--eval-every", "0", "--eval-scenarios", "", "--checkpoint-every", "150",
-           "--env", '{"episode_seconds": 6}', "--no-progress",
-           "--hyper", '{"learning_starts": 60, "buffer_size": 390, "batch_size": 32}']
+    run = [
+        "--algo",
+        "sac",
+        "--scenario",
+        "paper_obstacle",
+        "--timesteps",
+        "480",
+        "--num-envs",
+        "1",
+        "--seed",
+        "1",
+        "--eval-every",
+        "0",
+        "--eval-scenarios",
+        "",
+        "--checkpoint-every",
+        "150",
+        "--env",
+        '{"episode_seconds": 6}',
+        "--no-progress",
+        "--hyper",
+        '{"learning_starts": 60, "buffer_size": 390, "batch_size": 32}',
+    ]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert main([*run, "--out", str(whole)]) == 0
     steps = [read_checkpoint(p)["num_timesteps"] for p in list_checkpoints(str(whole))]
@@ -143,9 +188,11 @@ def test_a_save_killed_mid_write_leaves_the_old_file(tmp_path):
     target = tmp_path / "checkpoints" / "step_000000000096.ckpt"
     target.write_bytes(b"old and whole")
     marker = tmp_path / "writing"
-    code = ("import sys, time, pathlib; from baselines.atomic import atomic_write\n"
-            "def w(f):\n    f.write(b'new but '); f.flush(); pathlib.Path(sys.argv[2]).touch(); time.sleep(600)\n"
-            "atomic_write(sys.argv[1], w)\n")
+    code = (
+        "import sys, time, pathlib; from baselines.atomic import atomic_write\n"
+        "def w(f):\n    f.write(b'new but '); f.flush(); pathlib.Path(sys.argv[2]).touch(); time.sleep(600)\n"
+        "atomic_write(sys.argv[1], w)\n"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code, str(target), str(marker)], cwd=ROOT)
     deadline = time.monotonic() + 120.0
     try:

@@ -18,8 +18,11 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("ray.rllib", reason="Ray RLlib is not installed in this venv (make test runs this file in "
-                    ".venv-rllib; pip install 'formation_env[rllib]')")
+pytest.importorskip(
+    "ray.rllib",
+    reason="Ray RLlib is not installed in this venv (make test runs this file in "
+    ".venv-rllib; pip install 'formation_env[rllib]')",
+)
 
 import formation_env  # noqa: E402
 from formation_env.rllib import INFO_KEY, FormationMultiAgentEnv  # noqa: E402
@@ -28,14 +31,19 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NETNS = os.path.join(ROOT, "bench", "ray_netns.sh")
 # Five-second episodes (50 agent steps) so that episodes end within two small iterations.
 SMOKE_ENV = {"episode_seconds": 5.0}
-SMOKE_HYPER = {"train_batch_size_per_learner": 300, "minibatch_size": 150, "num_epochs": 2,
-               "model": {"fcnet_hiddens": [32, 32]}}
+SMOKE_HYPER = {
+    "train_batch_size_per_learner": 300,
+    "minibatch_size": 150,
+    "num_epochs": 2,
+    "model": {"fcnet_hiddens": [32, 32]},
+}
 
 
 def run_in_netns(*cmd: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
     """Run ``cmd`` (this venv's Python by default) in a loopback-only network namespace; fail with its output."""
-    proc = subprocess.run([NETNS, *cmd], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, "PYTHONPATH": ROOT})
+    proc = subprocess.run(
+        [NETNS, *cmd], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env={**os.environ, "PYTHONPATH": ROOT}
+    )
     assert proc.returncode == 0, f"{cmd} failed ({proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
     return proc
 
@@ -121,10 +129,27 @@ def _train(runners: int, tmp_path_factory) -> tuple[int, str, str]:
     """Two PPO iterations with ``runners`` env runners, through the CLI, in the namespace (once per module)."""
     if runners not in _RUNS:
         out = str(tmp_path_factory.mktemp(f"rllib{runners}"))
-        proc = run_in_netns(sys.executable, "-m", "baselines.train_rllib", "--scenario", "paper_obstacle",
-                            "--num-env-runners", str(runners), "--timesteps", "1000000", "--max-iterations", "2",
-                            "--seed", "0", "--env", json.dumps(SMOKE_ENV), "--hyper", json.dumps(SMOKE_HYPER),
-                            "--out", out)
+        proc = run_in_netns(
+            sys.executable,
+            "-m",
+            "baselines.train_rllib",
+            "--scenario",
+            "paper_obstacle",
+            "--num-env-runners",
+            str(runners),
+            "--timesteps",
+            "1000000",
+            "--max-iterations",
+            "2",
+            "--seed",
+            "0",
+            "--env",
+            json.dumps(SMOKE_ENV),
+            "--hyper",
+            json.dumps(SMOKE_HYPER),
+            "--out",
+            out,
+        )
         _RUNS[runners] = (runners, out, proc.stdout)
     return _RUNS[runners]
 
@@ -170,8 +195,13 @@ def test_export_evaluates_beside_the_baselines(trained):
     assert [e["seed"] for e in res["episodes"]] == [10, 11, 12]
     assert all(e["length"] == 50 for e in res["episodes"])
     assert math.isfinite(res["summary"]["formation_rmse"]["mean"])
-    apf = evaluate("apf", "paper_obstacle", episodes=3, seed=10, **{k: res["config"][k] for k in
-                                                                      ("action_type", "num_neighbors", "episode_seconds")})
+    apf = evaluate(
+        "apf",
+        "paper_obstacle",
+        episodes=3,
+        seed=10,
+        **{k: res["config"][k] for k in ("action_type", "num_neighbors", "episode_seconds")},
+    )
     assert set(apf["summary"]) == set(res["summary"])
 
 
@@ -193,11 +223,15 @@ def test_export_is_the_checkpointed_module(trained_one):
         "obs = torch.from_numpy(np.load(sys.argv[1] + '/obs.npy'))\n"
         "with torch.no_grad():\n"
         "    logits = m.forward_inference({'obs': obs})['action_dist_inputs']\n"
-        "np.save(sys.argv[1] + '/mean.npy', logits[:, :3].clamp(-1, 1).numpy())\n")
+        "np.save(sys.argv[1] + '/mean.npy', logits[:, :3].clamp(-1, 1).numpy())\n"
+    )
     run_in_netns(sys.executable, "-c", script, out)
     expected = np.load(os.path.join(out, "mean.npy"))
     policy = RLlibPolicy(os.path.join(out, "policy.pt2"), cfg)
     np.testing.assert_allclose(policy.act(obs), expected, rtol=1e-6, atol=1e-6)
     assert policy.act(obs.reshape(4, 4, -1)).shape == (4, 4, 3)
     with pytest.raises(ValueError, match="observes"):
-        RLlibPolicy(os.path.join(out, "policy.pt2"), make_config("paper_obstacle", **{**meta["env"], "num_obstacles_observed": 3}))
+        RLlibPolicy(
+            os.path.join(out, "policy.pt2"),
+            make_config("paper_obstacle", **{**meta["env"], "num_obstacles_observed": 3}),
+        )

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import formation_env
-from baselines.evaluate import run_episodes, summarize
 from baselines import APFPDPolicy
+from baselines.evaluate import run_episodes, summarize
 from formation_env.core import FormationCore
 from formation_env.scenarios import EVAL_SEED_BASE, SUITE, VALIDATION_SEED_BASE, scenario_names
 from formation_env.scenarios.suite import ObstacleField
@@ -19,7 +19,9 @@ def test_suite_scenarios_are_registered():
     assert {formation_env.make_config(s).num_agents for s in SUITE} >= {3, 6}
 
 
-@pytest.mark.parametrize("name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix", "train_traps", "train_woods"])
+@pytest.mark.parametrize(
+    "name", ["forest", "forest_dense", "forest_6", "v_forest", "train_mix", "train_traps", "train_woods"]
+)
 def test_generated_layouts_follow_the_seed_and_keep_starts_clear(name):
     cfg = formation_env.make_config(name)
     core = FormationCore(cfg, 6)
@@ -96,5 +98,7 @@ def test_line_of_sight_removes_most_of_apfs_collisions_in_the_dense_forest():
     cfg = formation_env.make_config("forest_dense")
     seeds = range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + 60)
     apf, los = (summarize(run_episodes(cls(cfg), cfg, seeds)) for cls in (APFPDPolicy, APFLOSPolicy))
-    assert apf["agents_collided"]["mean"] > 0.2 and los["agents_collided"]["mean"] < 0.5 * apf["agents_collided"]["mean"]
+    assert (
+        apf["agents_collided"]["mean"] > 0.2 and los["agents_collided"]["mean"] < 0.5 * apf["agents_collided"]["mean"]
+    )
     assert los["success"]["mean"] > apf["success"]["mean"] + 0.1

@@ -25,16 +25,20 @@ def bad_cases(tmp_path):
         (["--hyper", '{"gamma": 1.5}'], ["--hyper gamma=1.5", "a number in (0, 1]"]),
         (["--hyper", '{"learning_rate": true}'], ["--hyper learning_rate=true", "a number > 0"]),
         (["--hyper", '{"policy_kwargs": {"net_arch": [0]}}'], ["--hyper policy_kwargs.net_arch=[0]", "layer sizes"]),
-        (["--hyper", '{"policy_kwargs": {"activation_fn": "relu"}}'], ["policy_kwargs", "'activation_fn'",
-                                                                       "not settable from JSON"]),
+        (
+            ["--hyper", '{"policy_kwargs": {"activation_fn": "relu"}}'],
+            ["policy_kwargs", "'activation_fn'", "not settable from JSON"],
+        ),
         (["--hyper", '{"policy_kwargs": 3}'], ["--hyper policy_kwargs=3", "a JSON object"]),
         (["--algo", "sac", "--hyper", '{"n_epochs": 3}'], ["--hyper", "unknown key 'n_epochs' for sac"]),
-        (["--algo", "sac", "--hyper", '{"ent_coef": "often"}'], ["--hyper ent_coef=\"often\"", "'auto'"]),
+        (["--algo", "sac", "--hyper", '{"ent_coef": "often"}'], ['--hyper ent_coef="often"', "'auto'"]),
         (["--hyper", "{n_steps: 3}"], ["--hyper '{n_steps: 3}'", "not valid JSON"]),
         (["--hyper", "[1, 2]"], ["--hyper '[1, 2]'", "must be a JSON object"]),
         (["--env", '{"num_neighbors": 2'], ["--env", "not valid JSON"]),
-        (["--env", '{"num_neighbors": -1}'], ['--env {"action_type": "apf_residual", "num_neighbors": -1}',
-                                               "num_neighbors must be in"]),
+        (
+            ["--env", '{"num_neighbors": -1}'],
+            ['--env {"action_type": "apf_residual", "num_neighbors": -1}', "num_neighbors must be in"],
+        ),
         (["--env", '{"no_such_key": 1}'], ["--env", "unknown config key(s) ['no_such_key']"]),
         (["--reward", "effort"], ["--reward 'effort'", "KEY=VALUE"]),
         (["--reward", "effort=lots"], ["--reward 'effort=lots'", "finite number"]),
@@ -68,8 +72,15 @@ def test_bad_arguments_fail_before_training_in_one_line(tmp_path, capsys):
 def test_the_default_hyperparameters_pass_their_own_checks():
     for algo, params in DEFAULTS.items():
         check_hyper(algo, params)
-    check_hyper("sac", {"gradient_steps": -1, "ent_coef": "auto_0.1", "target_entropy": "auto",
-                        "policy_kwargs": {"net_arch": {"pi": [64], "qf": [64, 64]}, "n_critics": 3}})
+    check_hyper(
+        "sac",
+        {
+            "gradient_steps": -1,
+            "ent_coef": "auto_0.1",
+            "target_entropy": "auto",
+            "policy_kwargs": {"net_arch": {"pi": [64], "qf": [64, 64]}, "n_critics": 3},
+        },
+    )
     check_hyper("ppo", {"clip_range_vf": None, "target_kl": 0.02, "policy_kwargs": {"ortho_init": False}})
 
 
@@ -80,6 +91,13 @@ def test_training_leaves_the_defaults_as_they_were(tmp_path):
     from baselines.train_sb3 import train
 
     before = copy.deepcopy(DEFAULTS)
-    train("sac", "paper_obstacle", 30, str(tmp_path / "sac"), num_envs=1, progress=False,
-          hyper={"learning_starts": 0, "buffer_size": 100, "batch_size": 8})
+    train(
+        "sac",
+        "paper_obstacle",
+        30,
+        str(tmp_path / "sac"),
+        num_envs=1,
+        progress=False,
+        hyper={"learning_starts": 0, "buffer_size": 100, "batch_size": 8},
+    )
     assert DEFAULTS == before

@@ -30,8 +30,19 @@ def test_same_seed_same_training(tmp_path):
     runs = []
     for k in range(2):
         out = str(tmp_path / f"run{k}")
-        meta = train("ppo", "train_mix", 2000, out, num_envs=2, seed=3, eval_every=1000, eval_episodes=2,
-                     eval_scenarios=("wall",), progress=False, hyper=TINY)
+        meta = train(
+            "ppo",
+            "train_mix",
+            2000,
+            out,
+            num_envs=2,
+            seed=3,
+            eval_every=1000,
+            eval_episodes=2,
+            eval_scenarios=("wall",),
+            progress=False,
+            hyper=TINY,
+        )
         runs.append((out, meta))
     (a, ma), (b, mb) = runs
     assert ma["eval_history"] == mb["eval_history"] and len(ma["eval_history"]) >= 2
@@ -45,9 +56,32 @@ def test_same_seed_same_training(tmp_path):
 
 def test_cli_writes_model_config_checkpoints_and_logs(tmp_path):
     out = tmp_path / "cli"
-    assert train_main(["--algo", "sac", "--scenario", "paper_obstacle", "--timesteps", "1200", "--num-envs", "2",
-                       "--out", str(out), "--eval-every", "600", "--eval-episodes", "2", "--eval-scenarios",
-                       "paper_obstacle", "--checkpoint-every", "600", "--no-progress"]) == 0
+    assert (
+        train_main(
+            [
+                "--algo",
+                "sac",
+                "--scenario",
+                "paper_obstacle",
+                "--timesteps",
+                "1200",
+                "--num-envs",
+                "2",
+                "--out",
+                str(out),
+                "--eval-every",
+                "600",
+                "--eval-episodes",
+                "2",
+                "--eval-scenarios",
+                "paper_obstacle",
+                "--checkpoint-every",
+                "600",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     meta = json.loads((out / "model.json").read_text())
     assert meta["algo"] == "sac" and meta["config"]["scenario"] == "paper_obstacle"
     assert meta["env"]["action_type"] == "apf_residual" and meta["command"].startswith("python -m baselines.train_sb3")

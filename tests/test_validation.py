@@ -9,8 +9,16 @@ import pytest
 import formation_env
 from baselines import evaluate as ev
 from baselines import reference_scores, reproduce_paper, step_response
-from formation_env import (ActionError, ActionTypeError, ConfigError, ConfigTypeError, FormationConfig, ResetNeeded,
-                           SeedError, SeedTypeError)
+from formation_env import (
+    ActionError,
+    ActionTypeError,
+    ConfigError,
+    ConfigTypeError,
+    FormationConfig,
+    ResetNeeded,
+    SeedError,
+    SeedTypeError,
+)
 from formation_env.core import FormationCore
 from formation_env.sb3 import make_vec_env
 from formation_env.validation import MAX_EPISODE_STEPS, check_dynamics, rk4_amplification
@@ -33,27 +41,30 @@ def test_start_noise_that_leaves_the_bounds_is_refused():
     assert formation_env.make_config("paper_open", start=start, start_noise=0.04).start_noise == 0.04
 
 
-@pytest.mark.parametrize("field,value,match", [
-    ("start_noise", float("nan"), r"start_noise must be a finite number in \[0, 1e\+06\], got nan"),
-    ("num_agents", 3.0, "num_agents must be a positive integer .*got 3.0 of type float"),
-    ("num_agents", True, "num_agents must be a positive integer .*got True of type bool"),
-    ("reward", [], r"reward must be a RewardWeights or a mapping of its fields \['formation'"),
-    ("bounds", 0, r"bounds must be a Bounds or a mapping of its fields \['x', 'y', 'z'\], got 0"),
-    ("gains", True, "gains must be a Gains or a mapping of its fields .*got True"),
-    ("sim_dt", 1e100, r"sim_dt must be a finite number in \(0, 1\], got 1e\+100"),
-    ("episode_seconds", "35", "episode_seconds must be a finite number .*got '35' of type str"),
-    ("residual_safety", 1, "residual_safety must be True or False, got 1"),
-    ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
-    ("obstacles", [(6, 3), (1, 9), (-3, 1)], r"obstacles must be an \(M, 3\) array .*got shape \(3, 2\)"),
-    ("obstacles", [(6.0, 3.0, 0.3), (1.0, 9.0)], "obstacles must be .*rows of different lengths"),
-    ("obstacles", [(6.0, 3.0, -0.3)], r"obstacles\[0\] = \(6.0, 3.0, -0.3\) has a radius <= 0"),
-    ("obstacles", [(6.0, 3.0, 1j)], "obstacles must be .* of real numbers"),
-    ("formation", [(0.0, 0.0), (1.0, 1.0)], r"formation must be a name or a finite \(3, 2\) array"),
-    ("leader_speed", -0.5, r"leader_speed must be a finite number in \(0, 1e\+06\], got -0.5"),
-    ("max_obstacles", 2.5, "max_obstacles must be an integer"),
-    ("num_obstacles_observed", -1, "num_obstacles_observed must be an integer in"),
-    ("scenario", 5, "scenario must be a str"),
-])
+@pytest.mark.parametrize(
+    "field,value,match",
+    [
+        ("start_noise", float("nan"), r"start_noise must be a finite number in \[0, 1e\+06\], got nan"),
+        ("num_agents", 3.0, "num_agents must be a positive integer .*got 3.0 of type float"),
+        ("num_agents", True, "num_agents must be a positive integer .*got True of type bool"),
+        ("reward", [], r"reward must be a RewardWeights or a mapping of its fields \['formation'"),
+        ("bounds", 0, r"bounds must be a Bounds or a mapping of its fields \['x', 'y', 'z'\], got 0"),
+        ("gains", True, "gains must be a Gains or a mapping of its fields .*got True"),
+        ("sim_dt", 1e100, r"sim_dt must be a finite number in \(0, 1\], got 1e\+100"),
+        ("episode_seconds", "35", "episode_seconds must be a finite number .*got '35' of type str"),
+        ("residual_safety", 1, "residual_safety must be True or False, got 1"),
+        ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
+        ("obstacles", [(6, 3), (1, 9), (-3, 1)], r"obstacles must be an \(M, 3\) array .*got shape \(3, 2\)"),
+        ("obstacles", [(6.0, 3.0, 0.3), (1.0, 9.0)], "obstacles must be .*rows of different lengths"),
+        ("obstacles", [(6.0, 3.0, -0.3)], r"obstacles\[0\] = \(6.0, 3.0, -0.3\) has a radius <= 0"),
+        ("obstacles", [(6.0, 3.0, 1j)], "obstacles must be .* of real numbers"),
+        ("formation", [(0.0, 0.0), (1.0, 1.0)], r"formation must be a name or a finite \(3, 2\) array"),
+        ("leader_speed", -0.5, r"leader_speed must be a finite number in \(0, 1e\+06\], got -0.5"),
+        ("max_obstacles", 2.5, "max_obstacles must be an integer"),
+        ("num_obstacles_observed", -1, "num_obstacles_observed must be an integer in"),
+        ("scenario", 5, "scenario must be a str"),
+    ],
+)
 def test_bad_fields_name_the_field_the_value_and_what_is_valid(field, value, match):
     if field != "scenario":  # make_config's own argument
         with pytest.raises(ConfigError, match=match):
@@ -74,7 +85,9 @@ def test_wrong_types_are_type_errors_and_config_errors():
 
 
 def test_nested_fields_are_checked_and_named():
-    with pytest.raises(ConfigError, match=r"reward: RewardWeights.collision must be a finite number in \[0, 1e\+06\], got -1"):
+    with pytest.raises(
+        ConfigError, match=r"reward: RewardWeights.collision must be a finite number in \[0, 1e\+06\], got -1"
+    ):
         formation_env.make_config(reward=dict(collision=-1))
     with pytest.raises(ConfigTypeError, match="quad: QuadParams.mass must be .*got True of type bool"):
         formation_env.make_config(quad=dict(mass=True))
@@ -89,10 +102,14 @@ def test_nested_fields_are_checked_and_named():
 
 
 def test_numpy_scalars_are_numbers_and_fly_the_same_trajectory():
-    plain = formation_env.make_config("paper_obstacle", episode_seconds=35, sim_dt=0.02, num_agents=3,
-                                      start_noise=0.1)
-    numpy = formation_env.make_config("paper_obstacle", episode_seconds=np.int64(35), sim_dt=np.float32(0.02),
-                                      num_agents=np.int32(3), start_noise=np.float64(0.1))
+    plain = formation_env.make_config("paper_obstacle", episode_seconds=35, sim_dt=0.02, num_agents=3, start_noise=0.1)
+    numpy = formation_env.make_config(
+        "paper_obstacle",
+        episode_seconds=np.int64(35),
+        sim_dt=np.float32(0.02),
+        num_agents=np.int32(3),
+        start_noise=np.float64(0.1),
+    )
     assert numpy == plain and type(numpy.sim_dt) is float and type(numpy.num_agents) is int
     assert np.array_equal(_obs_after_steps(numpy), _obs_after_steps(plain))
 
@@ -102,17 +119,25 @@ def test_a_huge_episode_is_refused_before_its_tables_are_built():
         formation_env.make_config(episode_seconds=1e6)  # 10^7 agent steps of 0.1 s
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(gains=dict(kp_x=1e-50)), "lags by kd/kp"),
-    (dict(quad=dict(ixx=1e-300)), "not those of a rigid body"),
-    (dict(quad=dict(ixx=1e-300, iyy=1e-300, izz=1e-300)), "make the phi loop diverge"),
-    (dict(gains=dict(kp_phi=300.0)), r"make the phi loop diverge at sim_dt=0.02 s .*amplification 4.867"),
-    (dict(gains=dict(kp_z=1e5)), "make the z loop diverge"),
-    (dict(sim_dt=0.2, ctrl_dt=0.2), "make the phi loop diverge at sim_dt=0.2"),
-    (dict(action_type="thrust_torque", quad=dict(ixx=1e-6, iyy=1e-6, izz=2e-6),
-          gains={k: 0.0 for k in ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_psi", "kd_psi")}),
-     r"quad.ixx=1e-06 kg m\^2 is too small for the torque limit"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(gains=dict(kp_x=1e-50)), "lags by kd/kp"),
+        (dict(quad=dict(ixx=1e-300)), "not those of a rigid body"),
+        (dict(quad=dict(ixx=1e-300, iyy=1e-300, izz=1e-300)), "make the phi loop diverge"),
+        (dict(gains=dict(kp_phi=300.0)), r"make the phi loop diverge at sim_dt=0.02 s .*amplification 4.867"),
+        (dict(gains=dict(kp_z=1e5)), "make the z loop diverge"),
+        (dict(sim_dt=0.2, ctrl_dt=0.2), "make the phi loop diverge at sim_dt=0.2"),
+        (
+            dict(
+                action_type="thrust_torque",
+                quad=dict(ixx=1e-6, iyy=1e-6, izz=2e-6),
+                gains={k: 0.0 for k in ("kp_phi", "kd_phi", "kp_theta", "kd_theta", "kp_psi", "kd_psi")},
+            ),
+            r"quad.ixx=1e-06 kg m\^2 is too small for the torque limit",
+        ),
+    ],
+)
 def test_gains_and_parameters_that_break_the_physics_step_are_refused(kw, match):
     with pytest.raises(ConfigError, match=match):
         formation_env.make_config("paper_obstacle", **kw)
@@ -147,13 +172,16 @@ class _Layout:
         return self.rows
 
 
-@pytest.mark.parametrize("rows,match", [
-    ([(5.0, 0.0, np.nan)], "made an invalid layout: obstacles must be .* finite values"),
-    ([(5.0, 0.0, -0.2)], "made obstacle 0 .* with a radius <= 0"),
-    ([(5.0, 0.0)], r"made an invalid layout: obstacles must be an \(M, 3\) array"),
-    ([(5.0, 0.0, 0.3)] * 4, "made 4 obstacles, more than max_obstacles=3"),
-    ("wall", "made an invalid layout"),
-])
+@pytest.mark.parametrize(
+    "rows,match",
+    [
+        ([(5.0, 0.0, np.nan)], "made an invalid layout: obstacles must be .* finite values"),
+        ([(5.0, 0.0, -0.2)], "made obstacle 0 .* with a radius <= 0"),
+        ([(5.0, 0.0)], r"made an invalid layout: obstacles must be an \(M, 3\) array"),
+        ([(5.0, 0.0, 0.3)] * 4, "made 4 obstacles, more than max_obstacles=3"),
+        ("wall", "made an invalid layout"),
+    ],
+)
 def test_generated_layouts_are_checked_at_every_reset(rows, match):
     env = formation_env.parallel_env("paper_obstacle", obstacles=_Layout(rows), max_obstacles=3)
     with pytest.raises(ConfigError, match=match) as info:
@@ -165,8 +193,11 @@ def test_a_generated_obstacle_on_a_start_position_is_refused_naming_scenario_and
     cfg = formation_env.make_config("paper_obstacle")
     on_start = [tuple(cfg.start_positions()[2, :2]) + (0.3,)]
     core = FormationCore(formation_env.make_config("forest", obstacles=_Layout(on_start), max_obstacles=1), 2)
-    with pytest.raises(ConfigError, match=r"scenario 'forest' \(environment 0, seed 11\) made obstacle 0 .* on the "
-                                          "start position of quad_2"):
+    with pytest.raises(
+        ConfigError,
+        match=r"scenario 'forest' \(environment 0, seed 11\) made obstacle 0 .* on the "
+        "start position of quad_2",
+    ):
         core.reset(seeds=[11, 12])
 
 
@@ -194,12 +225,17 @@ def test_core_refuses_nan_complex_and_non_numeric_actions_naming_environment_and
     before = core.state.copy()
     bad = np.zeros((3, 3, 3))
     bad[2, 1, 0] = np.nan
-    with pytest.raises(ActionError, match=r"quad_1 in environment 2 contains NaN or infinite values: \[nan, 0.0, 0.0\]") \
-            as info:
+    with pytest.raises(
+        ActionError, match=r"quad_1 in environment 2 contains NaN or infinite values: \[nan, 0.0, 0.0\]"
+    ) as info:
         core.step(bad)
     assert (info.value.env_index, info.value.agent) == (2, 1)
-    for actions in (np.zeros((3, 3, 3), complex), np.zeros((3, 3, 3), bool), np.full((3, 3, 3), "a"),
-                    np.zeros((3, 3, 3), object)):
+    for actions in (
+        np.zeros((3, 3, 3), complex),
+        np.zeros((3, 3, 3), bool),
+        np.full((3, 3, 3), "a"),
+        np.zeros((3, 3, 3), object),
+    ):
         with pytest.raises(ActionTypeError, match="real numbers"):
             core.step(actions)
     with pytest.raises(ActionError, match=r"shape \(3, 3, 3\), got \(3, 3\)"):
@@ -257,8 +293,13 @@ def test_seeds_are_taken_as_gymnasium_takes_them_everywhere():
     venv.seed(np.int64(3))
     assert np.array_equal(venv.reset().reshape(-1), o_int)
     for bad, error in ((-1, SeedError), (1.5, SeedTypeError), (True, SeedTypeError), ("3", SeedTypeError)):
-        for reset in (lambda s: gym_env.reset(seed=s), lambda s: vec.reset(seed=s), lambda s: env.reset(seed=s),
-                      venv.seed, lambda s: FormationCore(env.config, 1).reset(seeds=[s])):
+        for reset in (
+            lambda s: gym_env.reset(seed=s),
+            lambda s: vec.reset(seed=s),
+            lambda s: env.reset(seed=s),
+            venv.seed,
+            lambda s: FormationCore(env.config, 1).reset(seeds=[s]),
+        ):
             with pytest.raises(error, match="must be None or a non-negative integer"):
                 reset(bad)
     with pytest.raises(SeedError, match="expected 2 seeds"):
@@ -277,7 +318,9 @@ class _NaNPolicy:
 
 def test_a_nan_emitting_policy_fails_evaluate_with_a_clear_error(monkeypatch, capsys):
     cfg = formation_env.make_config("paper_obstacle")
-    with pytest.raises(ActionError, match=r"policy 'nan' \(seed 6\): the action of quad_2 in environment 1 contains NaN"):
+    with pytest.raises(
+        ActionError, match=r"policy 'nan' \(seed 6\): the action of quad_2 in environment 1 contains NaN"
+    ):
         ev.run_episodes(_NaNPolicy(), cfg, [5, 6, 7])
     monkeypatch.setattr("baselines.evaluate.make_policy", lambda *a, **k: _NaNPolicy())
     assert ev.main(["--episodes", "3", "--seed", "5", "--no-progress"]) == 1
@@ -285,16 +328,19 @@ def test_a_nan_emitting_policy_fails_evaluate_with_a_clear_error(monkeypatch, ca
     assert err.count("\n") == 1 and "error: policy 'nan' (seed 6)" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("args,match", [
-    (["--json", "{tmp}/missing/out.json"], "argument --json: the directory of .* does not exist"),
-    (["--json", "{tmp}"], "argument --json: .* is a directory, not a file"),
-    (["--seed", "-1"], "argument --seed: must be a non-negative integer, got '-1'"),
-    (["--seed", "1.5"], "argument --seed: must be a non-negative integer, got '1.5'"),
-    (["--episodes", "0"], "argument --episodes: must be a positive integer, got '0'"),
-    (["--scenario", "nowhere"], "argument --scenario: unknown scenario 'nowhere'"),
-    (["--policy", "magic"], "argument --policy: unknown policy 'magic'"),
-    (["--policy", "{tmp}/none.zip"], "argument --policy: no saved model at"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["--json", "{tmp}/missing/out.json"], "argument --json: the directory of .* does not exist"),
+        (["--json", "{tmp}"], "argument --json: .* is a directory, not a file"),
+        (["--seed", "-1"], "argument --seed: must be a non-negative integer, got '-1'"),
+        (["--seed", "1.5"], "argument --seed: must be a non-negative integer, got '1.5'"),
+        (["--episodes", "0"], "argument --episodes: must be a positive integer, got '0'"),
+        (["--scenario", "nowhere"], "argument --scenario: unknown scenario 'nowhere'"),
+        (["--policy", "magic"], "argument --policy: unknown policy 'magic'"),
+        (["--policy", "{tmp}/none.zip"], "argument --policy: no saved model at"),
+    ],
+)
 def test_evaluate_refuses_bad_arguments_in_one_line_before_flying(args, match, tmp_path, capsys, monkeypatch):
     flown = []
     monkeypatch.setattr(ev, "run_episodes", lambda *a, **k: flown.append(1))
@@ -335,8 +381,12 @@ def test_reference_scores_and_reproduce_paper_check_arguments_first(tmp_path, ca
 
 def test_reference_scores_writes_both_files_atomically(tmp_path):
     out = str(tmp_path / "ref")
-    assert reference_scores.main(["--episodes", "2", "--policies", "pd", "--scenarios", "paper_open", "--out", out,
-                                  "--no-progress"]) == 0
+    assert (
+        reference_scores.main(
+            ["--episodes", "2", "--policies", "pd", "--scenarios", "paper_open", "--out", out, "--no-progress"]
+        )
+        == 0
+    )
     data = json.loads((tmp_path / "ref.json").read_text())
     assert data["results"]["paper_open"]["pd"]["success"]["n"] == 2
     assert "## paper_open" in (tmp_path / "ref.md").read_text()

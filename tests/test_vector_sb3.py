@@ -7,6 +7,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
+from test_env_api import MODEL_SCENARIOS, MODEL_SETTINGS  # the shipped model's settings, from its JSON
 
 import formation_env
 from formation_env.config import ACTION_TYPES
@@ -15,7 +16,6 @@ from formation_env.kernels import PARALLEL_THRESHOLD
 from formation_env.kernels import records as R
 from formation_env.sb3 import make_vec_env
 from formation_env.vector import FormationGymEnv, FormationVectorEnv
-from test_env_api import MODEL_SCENARIOS, MODEL_SETTINGS  # the shipped model's settings, from its JSON
 
 CONFIGS = [(s, a) for s in formation_env.scenario_names() for a in ACTION_TYPES]
 
@@ -46,8 +46,9 @@ def test_env_i_of_a_batch_equals_a_single_env_over_a_whole_episode(action_type):
         for i, env in singles.items():
             if not env.agents:
                 continue
-            obs, rew, term, trunc, _ = env.step({a: actions[t, i, k] for k, a in enumerate(env.possible_agents)
-                                                 if a in env.agents})
+            obs, rew, term, trunc, _ = env.step(
+                {a: actions[t, i, k] for k, a in enumerate(env.possible_agents) if a in env.agents}
+            )
             for a in obs:
                 k = env.possible_agents.index(a)
                 assert np.array_equal(obs[a], r.obs[i, k]), (t, i, a)
@@ -81,8 +82,12 @@ def test_step_bookkeeping_matches_a_numpy_recount():
         r = core.step(act)
         obs = r.obs
         assert np.array_equal(r.active, alive)
-        step_flags = (r.obstacle_collision * R.FLAG_OBSTACLE | r.agent_collision * R.FLAG_AGENT | r.crashed * R.FLAG_CRASH
-                      | r.out_of_bounds * R.FLAG_OUT_OF_BOUNDS)
+        step_flags = (
+            r.obstacle_collision * R.FLAG_OBSTACLE
+            | r.agent_collision * R.FLAG_AGENT
+            | r.crashed * R.FLAG_CRASH
+            | r.out_of_bounds * R.FLAG_OUT_OF_BOUNDS
+        )
         assert np.array_equal(r.terminated, step_flags != 0) and not np.any(r.terminated & ~alive)
         flags |= step_flags
         alive &= ~r.terminated
@@ -91,7 +96,7 @@ def test_step_bookkeeping_matches_a_numpy_recount():
         assert np.array_equal(r.done, r.truncated | ~alive.any(axis=1))
         err = np.where(alive, r.slot_error, np.nan)
         assert np.array_equal(core._last_err, err, equal_nan=True)
-        rms = np.sqrt(np.nansum(err ** 2, axis=1) / np.maximum((~np.isnan(err)).sum(axis=1), 1))
+        rms = np.sqrt(np.nansum(err**2, axis=1) / np.maximum((~np.isnan(err)).sum(axis=1), 1))
         newly = (t >= goal_step) & np.isinf(goal) & alive.all(axis=1) & (rms < cfg.success_tolerance)
         goal[newly] = t * cfg.agent_dt
         assert np.array_equal(r.reward, r.real[2]) and np.array_equal(sum(r.terms.values()), r.reward)
@@ -135,8 +140,9 @@ def test_gymnasium_make_and_make_vec():
     assert obs.shape == (3 * 46,) and env.action_space.shape == (9,)
     obs, rew, term, trunc, info = env.step(env.action_space.sample())
     assert set(info["reward_terms"]) >= {"formation", "collision"} and env.render().ndim == 3
-    envs = gymnasium.make_vec("formation_env/Formation-v0", num_envs=5, vectorization_mode="vector_entry_point",
-                              scenario="paper_open")
+    envs = gymnasium.make_vec(
+        "formation_env/Formation-v0", num_envs=5, vectorization_mode="vector_entry_point", scenario="paper_open"
+    )
     assert isinstance(envs, FormationVectorEnv)
     obs, _ = envs.reset(seed=3)
     assert obs.shape == (5, 138)
@@ -148,7 +154,7 @@ def test_gymnasium_make_and_make_vec():
 def test_gymnasium_vector_env_resets_in_the_same_step():
     envs = FormationVectorEnv(3, "paper_open", episode_seconds=1.0)
     obs0, _ = envs.reset(seed=0)
-    for t in range(10):
+    for _t in range(10):
         obs, rew, term, trunc, info = envs.step(np.zeros((3, 9)))
     assert trunc.all() and not term.any()
     assert info["_final_obs"].all() and info["formation_episode"]["length"].tolist() == [10.0] * 3
@@ -253,8 +259,15 @@ def test_vec_check_nan_is_silent_over_100k_random_steps():
 def test_ppo_and_sac_train_through_the_wrappers():
     venv = VecNormalize(VecMonitor(make_vec_env(4, "paper_obstacle")))
     venv.seed(0)
-    ppo = PPO("MlpPolicy", VecCheckNan(venv, raise_exception=True), n_steps=64, batch_size=256, n_epochs=2,
-              seed=0, device="cpu")
+    ppo = PPO(
+        "MlpPolicy",
+        VecCheckNan(venv, raise_exception=True),
+        n_steps=64,
+        batch_size=256,
+        n_epochs=2,
+        seed=0,
+        device="cpu",
+    )
     ppo.learn(3000)
     assert ppo.num_timesteps >= 3000 and ppo._n_updates > 0
     sac_env = VecMonitor(make_vec_env(2, "paper_open"))

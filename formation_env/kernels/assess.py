@@ -70,8 +70,9 @@ def _write_events(events, i, f):
 @inline
 def _reward(real, i, slot_error, f, action_sq, clearance, weights):
     """Write agent ``i``'s reward terms and their sum (in TERMS order) into ``real``; return the sum."""
-    t = _reward_terms(True, slot_error, (f & FLAGS_COLLIDED) != 0, (f & FLAGS_CRASHED) != 0, action_sq, clearance,
-                      weights)
+    t = _reward_terms(
+        True, slot_error, (f & FLAGS_COLLIDED) != 0, (f & FLAGS_CRASHED) != 0, action_sq, clearance, weights
+    )
     total = t[0]
     for c in range(NUM_TERMS):
         real[REAL_TERMS + c, i] = t[c]
@@ -81,8 +82,9 @@ def _reward(real, i, slot_error, f, action_sq, clearance, weights):
     return total
 
 
-def _assess(state, sensed, actions, min_clearance, min_z, formation, world, sensor, rules, episode, nearest, out,
-            env_flags):
+def _assess(
+    state, sensed, actions, min_clearance, min_z, formation, world, sensor, rules, episode, nearest, out, env_flags
+):
     """Sense, test, reward and book one agent step, one environment per iteration.
 
     ``state`` (n, 12) after the physics; ``sensed`` (n,) the agents that flew in the step (they are
@@ -107,8 +109,9 @@ def _assess(state, sensed, actions, min_clearance, min_z, formation, world, sens
                 _out_of_episode(obs, real, events, i)
                 last_error[i] = np.nan
                 continue
-            err, closest, touching = observe_agent(obs[i], i, env, i - first, state, sensed, formation, world,
-                                                   sensor, nearest)
+            err, closest, touching = observe_agent(
+                obs[i], i, env, i - first, state, sensed, formation, world, sensor, nearest
+            )
             f = end_flags(state, i, min_clearance[i], min_z[i], closest, contact, rules.bounds)
             _write_events(events, i, f)
             clearance = min(min_clearance[i], closest - contact)
@@ -128,9 +131,13 @@ def assess(state, sensed, actions, min_clearance, min_z, formation, world, senso
     """Run :func:`_assess` through the serial or the threaded loop into new arrays; returns
     ``(AgentOutputs, env_flags (ENV_ROWS, B) bool)``."""
     n = state.shape[0]
-    out = AgentOutputs(np.empty((n, sensor.low.shape[0]), dtype=np.float32), np.empty((REAL_ROWS, n)),
-                       np.empty((EVENT_ROWS, n), dtype=np.bool_))
+    out = AgentOutputs(
+        np.empty((n, sensor.low.shape[0]), dtype=np.float32),
+        np.empty((REAL_ROWS, n)),
+        np.empty((EVENT_ROWS, n), dtype=np.bool_),
+    )
     env_flags = np.empty((ENV_ROWS, n // world.agents_per_env), dtype=np.bool_)
-    pick(_assess_serial, _assess_threaded, n)(state, sensed, actions, min_clearance, min_z, formation, world, sensor,
-                                              rules, episode, nearest, out, env_flags)
+    pick(_assess_serial, _assess_threaded, n)(
+        state, sensed, actions, min_clearance, min_z, formation, world, sensor, rules, episode, nearest, out, env_flags
+    )
     return out, env_flags

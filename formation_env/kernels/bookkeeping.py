@@ -47,6 +47,10 @@ def close_env(acc, steps, goal_time, env, env_flags, step_return, agents, flying
     truncated = taken >= rules.max_steps
     env_flags[ENV_TRUNCATED, env] = truncated
     env_flags[ENV_DONE, env] = truncated or flying == 0
-    if (taken >= rules.goal_step and goal_time[env] == np.inf and flying == agents
-            and np.sqrt(squared_error / flying) < rules.tolerance):
+    if (
+        taken >= rules.goal_step
+        and goal_time[env] == np.inf
+        and flying == agents
+        and np.sqrt(squared_error / flying) < rules.tolerance
+    ):
         goal_time[env] = taken * rules.dt

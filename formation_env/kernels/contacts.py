@@ -24,7 +24,8 @@ def end_flags(state, i, min_clearance, min_z, closest, contact, bounds):
     ground = bounds[2, 0]
     if pz <= ground or min_z <= ground or abs(state[i, PHI]) >= np.pi / 2 or abs(state[i, THETA]) >= np.pi / 2:
         f |= FLAG_CRASH
-    elif not (bounds[0, 0] <= px <= bounds[0, 1] and bounds[1, 0] <= py <= bounds[1, 1]
-              and bounds[2, 0] <= pz <= bounds[2, 1]):
+    elif not (
+        bounds[0, 0] <= px <= bounds[0, 1] and bounds[1, 0] <= py <= bounds[1, 1] and bounds[2, 0] <= pz <= bounds[2, 1]
+    ):
         f |= FLAG_OUT_OF_BOUNDS
     return f

@@ -40,8 +40,31 @@ _pd = inline(pd_law)
 @inline
 def _rhs(s, mode, c, K, L, P):
     if mode >= POSITION:
-        u1, u2, u3, u4 = _pd(s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
-                             c[0], c[1], c[2], c[3], c[4], c[5], c[6], K, L, P[0], P[4])
+        u1, u2, u3, u4 = _pd(
+            s[0],
+            s[1],
+            s[2],
+            s[3],
+            s[4],
+            s[5],
+            s[6],
+            s[7],
+            s[8],
+            s[9],
+            s[10],
+            s[11],
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4],
+            c[5],
+            c[6],
+            K,
+            L,
+            P[0],
+            P[4],
+        )
     else:
         u1, u2, u3, u4 = c[0], c[1], c[2], c[3]
     a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, P[0], P[1], P[2], P[3], P[4])
@@ -50,9 +73,20 @@ def _rhs(s, mode, c, K, L, P):
 
 @inline
 def _axpy(s, k, h):
-    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
-            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7],
-            s[8] + h * k[8], s[9] + h * k[9], s[10] + h * k[10], s[11] + h * k[11])
+    return (
+        s[0] + h * k[0],
+        s[1] + h * k[1],
+        s[2] + h * k[2],
+        s[3] + h * k[3],
+        s[4] + h * k[4],
+        s[5] + h * k[5],
+        s[6] + h * k[6],
+        s[7] + h * k[7],
+        s[8] + h * k[8],
+        s[9] + h * k[9],
+        s[10] + h * k[10],
+        s[11] + h * k[11],
+    )
 
 
 @inline
@@ -62,19 +96,20 @@ def _rk4(s, mode, c, K, L, P, h):
     k3 = _rhs(_axpy(s, k2, 0.5 * h), mode, c, K, L, P)
     k4 = _rhs(_axpy(s, k3, h), mode, c, K, L, P)
     w = h / 6.0
-    return (s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-            s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-            s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-            s[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-            s[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-            s[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-            s[9] + w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-            s[10] + w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-            s[11] + w * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]))
-
+    return (
+        s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        s[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+        s[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+        s[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+        s[9] + w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
+        s[10] + w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
+        s[11] + w * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
+    )
 
 
 # The integrator works on blocks of BLOCK agents in a work array whose rows (the 12 state
@@ -90,8 +125,20 @@ _ROWS = STATE_DIM + SETPOINT_DIM
 def _rk4_lane(W, i, mode, K, L, P, h):
     """One RK4 step of ``h`` for agent ``i`` of work array ``W``, in place."""
     B = BLOCK
-    s = (W[i], W[B + i], W[2 * B + i], W[3 * B + i], W[4 * B + i], W[5 * B + i], W[6 * B + i], W[7 * B + i],
-         W[8 * B + i], W[9 * B + i], W[10 * B + i], W[11 * B + i])
+    s = (
+        W[i],
+        W[B + i],
+        W[2 * B + i],
+        W[3 * B + i],
+        W[4 * B + i],
+        W[5 * B + i],
+        W[6 * B + i],
+        W[7 * B + i],
+        W[8 * B + i],
+        W[9 * B + i],
+        W[10 * B + i],
+        W[11 * B + i],
+    )
     c = (W[12 * B + i], W[13 * B + i], W[14 * B + i], W[15 * B + i], W[16 * B + i], W[17 * B + i], W[18 * B + i])
     s = _rk4(s, mode, c, K, L, P, h)
     for j in range(12):
@@ -115,17 +162,27 @@ def _rk4_block(W, m, closed, K, L, P, h):
 def _command(actions, i, mode, scale, offset, state):
     """Agent ``i``'s command (7,) from its action, by ``mode`` (see the module docstring)."""
     if mode == POSITION:
-        return (state[i, 0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
-                state[i, 1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
-                state[i, 2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2], 0.0, 0.0, 0.0, 0.0)
+        return (
+            state[i, 0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+            state[i, 1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+            state[i, 2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
     if mode == THRUST_TORQUE:
-        return (offset[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
-                offset[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
-                offset[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
-                offset[3] + min(max(actions[i, 3], -1.0), 1.0) * scale[3], 0.0, 0.0, 0.0)
+        return (
+            offset[0] + min(max(actions[i, 0], -1.0), 1.0) * scale[0],
+            offset[1] + min(max(actions[i, 1], -1.0), 1.0) * scale[1],
+            offset[2] + min(max(actions[i, 2], -1.0), 1.0) * scale[2],
+            offset[3] + min(max(actions[i, 3], -1.0), 1.0) * scale[3],
+            0.0,
+            0.0,
+            0.0,
+        )
     if mode == SETPOINT:
-        return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], actions[i, 4], actions[i, 5],
-                actions[i, 6])
+        return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], actions[i, 4], actions[i, 5], actions[i, 6])
     return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
 
 
@@ -199,5 +256,6 @@ def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_cl
     min_z = np.empty(n) if min_z is None else min_z
     live = np.flatnonzero(alive)  # only the live agents fill the blocks
     pick(_advance_serial, _advance_threaded, live.shape[0])(
-        state, actions, command, live, world, vehicle, dt, substeps, min_clearance, min_z)
+        state, actions, command, live, world, vehicle, dt, substeps, min_clearance, min_z
+    )
     return min_clearance, min_z

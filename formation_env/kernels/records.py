@@ -93,5 +93,6 @@ Nearest = namedtuple("Nearest", "neighbor_distance neighbor_index obstacle_dista
 def nearest_scratch(n: int, num_neighbors: int, num_obstacles: int) -> Nearest:
     """A :class:`Nearest` for ``n`` agents."""
     kn, ko = max(int(num_neighbors), 1), max(int(num_obstacles), 1)
-    return Nearest(np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)),
-                   np.empty((n, ko), dtype=np.int64))
+    return Nearest(
+        np.empty((n, kn)), np.empty((n, kn), dtype=np.int64), np.empty((n, ko)), np.empty((n, ko), dtype=np.int64)
+    )

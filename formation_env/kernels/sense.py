@@ -53,9 +53,24 @@ def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, near
     ey = leader[env, 1] + formation.offsets[slot, 1] - py
     ez = sensor.altitude - pz
     err = np.sqrt(ex * ex + ey * ey + ez * ez)
-    own = (ex, ey, ez, state[i, VX], state[i, VY], state[i, VZ], leader[env, 2], leader[env, 3], 0.0,
-           state[i, PHI], state[i, THETA], state[i, PSI], state[i, PHI_DOT], state[i, THETA_DOT], state[i, PSI_DOT],
-           pz)
+    own = (
+        ex,
+        ey,
+        ez,
+        state[i, VX],
+        state[i, VY],
+        state[i, VZ],
+        leader[env, 2],
+        leader[env, 3],
+        0.0,
+        state[i, PHI],
+        state[i, THETA],
+        state[i, PSI],
+        state[i, PHI_DOT],
+        state[i, THETA_DOT],
+        state[i, PSI_DOT],
+        pz,
+    )
     for c in range(OWN_DIM):
         o[c] = _clip(own[c], low, high, c)
     for c in range(OWN_DIM, o.shape[0]):
@@ -126,8 +141,9 @@ def _sense(state, sensed, formation, world, sensor, nearest, obs, slot_error):
         first = env * world.agents_per_env
         for i in range(first, first + world.agents_per_env):
             if sensed[i]:
-                slot_error[i] = observe_agent(obs[i], i, env, i - first, state, sensed, formation, world, sensor,
-                                              nearest)[0]
+                slot_error[i] = observe_agent(
+                    obs[i], i, env, i - first, state, sensed, formation, world, sensor, nearest
+                )[0]
             else:
                 obs[i, :] = 0.0
                 slot_error[i] = np.inf

@@ -6,12 +6,15 @@ builds one, further keyword arguments overriding the scenario's own values.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from formation_env.config import FormationConfig, from_dict
 from formation_env.scenarios import paper, paths, suite
 from formation_env.scenarios.suite import EVAL_SEED_BASE, VALIDATION_SEED_BASE
 from formation_env.validation import ConfigError
+
+__all__ = ["EVAL_SEED_BASE", "SUITE", "VALIDATION_SEED_BASE", "get_scenario", "make_config", "scenario_names"]
 
 _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "paper_open": paper.paper_open,
@@ -30,8 +33,18 @@ _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "train_woods": suite.train_woods,
 }
 # The benchmark suite: the scenarios reference scores are published for.
-SUITE = ("paper_obstacle", "forest", "forest_dense", "forest_6", "wall", "u_trap", "narrow_gap", "v_forest",
-         "circle", "waypoints")
+SUITE = (
+    "paper_obstacle",
+    "forest",
+    "forest_dense",
+    "forest_6",
+    "wall",
+    "u_trap",
+    "narrow_gap",
+    "v_forest",
+    "circle",
+    "waypoints",
+)
 
 
 def scenario_names() -> list[str]:

@@ -18,8 +18,15 @@ PAPER_OBSTACLES = ((4.5, 0.75, 0.3), (8.0, -0.75, 0.3))
 
 def paper_open() -> dict[str, Any]:
     """Fig. 8: no obstacle."""
-    return dict(num_agents=3, formation="triangle", formation_spacing=1.5, leader_path="line",
-                leader_speed=0.5, obstacles=(), episode_seconds=35.0)
+    return dict(
+        num_agents=3,
+        formation="triangle",
+        formation_spacing=1.5,
+        leader_path="line",
+        leader_speed=0.5,
+        obstacles=(),
+        episode_seconds=35.0,
+    )
 
 
 def paper_obstacle() -> dict[str, Any]:

@@ -32,8 +32,11 @@ def _row(x0: float, y0: float, x1: float, y1: float, radius: float, spacing: flo
 # A wall across the path, 5 m long: the straight line to every slot runs into it (APF's local minimum).
 WALL = _row(6.0, -2.5, 6.0, 2.5, 0.3, 0.45)
 # A U open toward the formation, 3 m wide and 2 m deep: the formation flies into the cup.
-U_TRAP = _row(5.0, -1.5, 7.0, -1.5, 0.3, 0.45)[:-1] + _row(7.0, -1.5, 7.0, 1.5, 0.3, 0.45) \
+U_TRAP = (
+    _row(5.0, -1.5, 7.0, -1.5, 0.3, 0.45)[:-1]
+    + _row(7.0, -1.5, 7.0, 1.5, 0.3, 0.45)
     + _row(7.0, 1.5, 5.0, 1.5, 0.3, 0.45)[1:]
+)
 # Two walls leaving a 1.3 m gap (surface to surface) on the path: the triangle must squeeze through.
 NARROW_GAP = _row(6.0, 0.95, 6.0, 4.5, 0.3, 0.45) + _row(6.0, -0.95, 6.0, -4.5, 0.3, 0.45)
 
@@ -86,8 +89,14 @@ def _field(n=3, formation="triangle", spacing=1.5, **kw) -> ObstacleField:
 
 
 def _base(**kw: Any) -> dict[str, Any]:
-    base = dict(num_agents=3, formation="triangle", formation_spacing=1.5, leader_path="line", leader_speed=0.5,
-                episode_seconds=35.0)
+    base = dict(
+        num_agents=3,
+        formation="triangle",
+        formation_spacing=1.5,
+        leader_path="line",
+        leader_speed=0.5,
+        episode_seconds=35.0,
+    )
     base.update(kw)
     return base
 
@@ -127,10 +136,18 @@ def narrow_gap() -> dict[str, Any]:
 
 def v_forest() -> dict[str, Any]:
     """Five quadrotors in a V along the waypoint zigzag, through a field of 3-6 cylinders."""
-    f = ObstacleField(region=(2.0, 10.0, -2.5, 2.5), count=(3, 6),
-                      clear_points=_clear_points(5, "v", 1.2) + ((4.0, 2.0), (8.0, -2.0)))
-    return _base(num_agents=5, formation="v", formation_spacing=1.2, leader_path="zigzag", obstacles=f,
-                 max_obstacles=f.max_count, episode_seconds=45.0)
+    f = ObstacleField(
+        region=(2.0, 10.0, -2.5, 2.5), count=(3, 6), clear_points=_clear_points(5, "v", 1.2) + ((4.0, 2.0), (8.0, -2.0))
+    )
+    return _base(
+        num_agents=5,
+        formation="v",
+        formation_spacing=1.2,
+        leader_path="zigzag",
+        obstacles=f,
+        max_obstacles=f.max_count,
+        episode_seconds=45.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -181,12 +198,14 @@ class Mixture:
         if self.weights is not None:
             w = np.asarray(self.weights, dtype=np.float64)
             if w.shape != (len(self.layouts),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-                raise ValueError(f"Mixture.weights must be {len(self.layouts)} non-negative finite numbers, "
-                                 f"not all zero; got {self.weights!r}")
+                raise ValueError(
+                    f"Mixture.weights must be {len(self.layouts)} non-negative finite numbers, "
+                    f"not all zero; got {self.weights!r}"
+                )
 
     @property
     def max_count(self) -> int:
-        return max(l.max_count if callable(l) else len(l) for l in self.layouts)
+        return max(lay.max_count if callable(lay) else len(lay) for lay in self.layouts)
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
         if self.weights is None:
@@ -217,5 +236,16 @@ def train_woods() -> dict[str, Any]:
 
 
 def _traps_mixture(weights: tuple | None = None) -> Mixture:
-    return Mixture((PAPER_OBSTACLES, _field(), _field(count=(8, 14), gap=0.45), WALL, U_TRAP, NARROW_GAP,
-                    TrapField("wall", width=(3.0, 6.0)), TrapField("u")), weights)
+    return Mixture(
+        (
+            PAPER_OBSTACLES,
+            _field(),
+            _field(count=(8, 14), gap=0.45),
+            WALL,
+            U_TRAP,
+            NARROW_GAP,
+            TrapField("wall", width=(3.0, 6.0)),
+            TrapField("u"),
+        ),
+        weights,
+    )

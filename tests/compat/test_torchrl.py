@@ -22,9 +22,16 @@ def test_torchrl_info_spec_holds_every_step_key_and_placeholders_are_zero():
     import torch
     from torchrl.envs import PettingZooWrapper
 
-    env = PettingZooWrapper(FlatInfo(formation_env.parallel_env("paper_open", action_type="thrust_torque",
-                                                                agent_set="fixed", episode_seconds=1.0)),
-                            done_on_any=False, use_mask=False, seed=0)
+    env = PettingZooWrapper(
+        FlatInfo(
+            formation_env.parallel_env(
+                "paper_open", action_type="thrust_torque", agent_set="fixed", episode_seconds=1.0
+            )
+        ),
+        done_on_any=False,
+        use_mask=False,
+        seed=0,
+    )
     info_keys = set(env.observation_spec["quad", "info"].keys())
     assert {"active", "reward_terms/crash", "slot_error", "formation_episode/success"} <= info_keys
     td = env.reset()
