@@ -19,7 +19,7 @@ help:
 	@echo "make wheel-smoke - build the sdist and wheel, install the wheel in a fresh venv outside the repository, smoke-test it"
 	@echo "make bench  - throughput benchmark (bench/throughput.py)"
 	@echo "make reference - the reference scores of docs/reference_scores.md (about seven minutes)"
-	@echo "make test-rllib - set up $(RLLIB_VENV) (Ray RLlib), run tests/test_rllib.py (Ray in a loopback-only network namespace)"
+	@echo "make test-rllib - set up $(RLLIB_VENV) (Ray RLlib), run tests/adapters/test_rllib.py (Ray in a loopback-only network namespace)"
 	@echo "make bench-rllib - RLlib sampling throughput, 1 and 2 env runners (bench/rllib_sampling.py)"
 	@echo "make compat - the AgileRL and BenchMARL recipes' smoke tests, each in its own venv (.venv-agilerl, .venv-benchmarl)"
 
@@ -46,7 +46,7 @@ check: $(STAMP)
 	$(BIN)/ruff format --check formation_env baselines bench tests examples
 	$(BIN)/mypy
 
-# The compat smoke tests of the libraries installed here fail rather than skip (tests/compat).
+# The compat smoke tests of the libraries installed here fail rather than skip (tests/adapters/compat).
 test: check
 	FORMATION_COMPAT_REQUIRE=stable_baselines3,supersuit,torchrl,tianshou $(BIN)/python -m pytest -n 2 tests
 	$(MAKE) test-rllib
@@ -69,7 +69,7 @@ netns-tools:
 		(apt-get update -q && apt-get install -y -q util-linux iproute2)
 
 test-rllib: $(RLLIB_STAMP) netns-tools
-	$(RLLIB_VENV)/bin/python -m pytest tests/test_rllib.py -q
+	$(RLLIB_VENV)/bin/python -m pytest tests/adapters/test_rllib.py -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
@@ -104,8 +104,8 @@ bench-rllib: $(RLLIB_STAMP) netns-tools
 	touch $@
 
 compat: .venv-agilerl/.installed .venv-benchmarl/.installed
-	FORMATION_COMPAT_REQUIRE=agilerl .venv-agilerl/bin/python -m pytest tests/compat/test_agilerl.py
-	FORMATION_COMPAT_REQUIRE=benchmarl .venv-benchmarl/bin/python -m pytest tests/compat/test_benchmarl.py
+	FORMATION_COMPAT_REQUIRE=agilerl .venv-agilerl/bin/python -m pytest tests/adapters/compat/test_agilerl.py
+	FORMATION_COMPAT_REQUIRE=benchmarl .venv-benchmarl/bin/python -m pytest tests/adapters/compat/test_benchmarl.py
 
 clean:
 	rm -rf $(VENV) $(RLLIB_VENV) .venv-agilerl .venv-benchmarl results .pytest_cache site

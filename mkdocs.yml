@@ -1,5 +1,5 @@
 # The documentation site: `make docs` serves it locally, `make docs-build` builds it into site/;
-# tests/test_docs.py builds it with --strict (warnings are errors) in the test suite.
+# tests/project/test_docs.py builds it with --strict (warnings are errors) in the test suite.
 site_name: formation_env
 site_description: Multi-quadrotor formation control with APF collision avoidance as PettingZoo, Gymnasium and SB3 environments
 docs_dir: docs

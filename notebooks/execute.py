@@ -3,7 +3,7 @@
     python notebooks/execute.py [NAME.ipynb ...]      # default: every notebooks/*.ipynb
 
 Each notebook runs top to bottom in a fresh kernel (nbclient) under :data:`RUN_ENV`, the same
-settings ``tests/test_notebooks.py`` runs it with: a fixed hash seed, the training budget of the
+settings ``tests/project/test_notebooks.py`` runs it with: a fixed hash seed, the training budget of the
 test, the inline backend. The notebooks seed everything else themselves and draw their figures
 at a modest resolution (PNG of a few tens of kB, light enough for a browser or a code host).
 Volatile metadata (execution timings, the Python version) and the stderr streams (progress

@@ -1,8 +1,22 @@
+"""What the tests share: settings as fixtures, the plotting backend, the hypothesis profiles.
+
+The tests are organised by layer, as the package is: equations/, kernels/, simulation/ (action
+types, guidance, the core), config/, scenarios/, adapters/ (PettingZoo, Gymnasium, SB3, RLlib,
+rendering, other libraries in compat/), baselines/, project/ (docs, notebooks, release).
+"""
+
 import os
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-# Property-based tests (tests/test_properties.py): "ci" by default, bounded for the suite's time
+import pytest  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+# Scenarios whose layouts, formations and paths differ, for the checkers on the shipped model's settings.
+MODEL_SCENARIOS = ("forest_dense", "u_trap", "v_forest", "forest_6", "train_traps")
+
+# Property-based tests (tests/config/test_properties.py): "ci" by default, bounded for the suite's time
 # budget; HYPOTHESIS_PROFILE=thorough for many more examples (docs/reliability.md).
 from hypothesis import HealthCheck, settings  # noqa: E402
 
@@ -11,3 +25,33 @@ settings.register_profile(
 )
 settings.register_profile("thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository's root folder."""
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def shipped_model() -> str:
+    """The path of the shipped policy (skips the test where it is absent)."""
+    from baselines.reference_scores import SHIPPED_MODEL
+
+    path = REPO / SHIPPED_MODEL
+    if not path.exists():
+        pytest.skip("no shipped model")
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def shipped_settings(shipped_model) -> dict:
+    """The env settings the shipped model flies with (its JSON's ``env``)."""
+    from baselines.sb3_policy import load_meta
+
+    return load_meta(shipped_model)["env"]
+
+
+@pytest.fixture(params=MODEL_SCENARIOS)
+def model_scenario(request) -> str:
+    return request.param

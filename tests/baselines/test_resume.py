@@ -16,7 +16,7 @@ import torch
 from baselines.sb3_policy import load_model
 from baselines.train_sb3 import list_checkpoints, main, read_checkpoint
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/<layer>/ is two below
 # 6 slots (2 formations of 3), rollouts of 96 transitions, 6-second episodes (short evaluations):
 # an evaluation at 402, a checkpoint at 672 (the first rollout start past 600), the end at 1,536.
 RUN = [

@@ -8,7 +8,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+NOTEBOOKS = Path(__file__).resolve().parents[2] / "notebooks"
 _spec = importlib.util.spec_from_file_location("notebook_execute", NOTEBOOKS / "execute.py")
 nbexec = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(nbexec)

@@ -1,6 +1,5 @@
 """The official PettingZoo checkers on every shipped configuration, and our own API checks."""
 
-import os
 import warnings
 
 import numpy as np
@@ -8,8 +7,6 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import formation_env
-from baselines.reference_scores import SHIPPED_MODEL
-from baselines.sb3_policy import load_meta
 from formation_env.config import ACTION_TYPES
 
 CONFIGS = [(s, a) for s in formation_env.scenario_names() for a in ACTION_TYPES]
@@ -27,18 +24,11 @@ def test_parallel_seed(scenario, action_type):
     parallel_seed_test(lambda: formation_env.parallel_env(scenario, action_type=action_type), num_cycles=200)
 
 
-# The settings the shipped model flies with (its JSON), on scenarios whose layouts, formations
-# and paths differ.
-MODEL_SETTINGS = load_meta(os.path.join(os.path.dirname(os.path.dirname(__file__)), SHIPPED_MODEL))["env"]
-MODEL_SCENARIOS = ("forest_dense", "u_trap", "v_forest", "forest_6", "train_traps")
-
-
-@pytest.mark.parametrize("scenario", MODEL_SCENARIOS)
-def test_parallel_api_and_seed_with_the_shipped_model_settings(scenario):
+def test_parallel_api_and_seed_with_the_shipped_model_settings(model_scenario, shipped_settings):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        parallel_api_test(formation_env.parallel_env(scenario, **MODEL_SETTINGS), num_cycles=400)
-    parallel_seed_test(lambda: formation_env.parallel_env(scenario, **MODEL_SETTINGS), num_cycles=200)
+        parallel_api_test(formation_env.parallel_env(model_scenario, **shipped_settings), num_cycles=400)
+    parallel_seed_test(lambda: formation_env.parallel_env(model_scenario, **shipped_settings), num_cycles=200)
 
 
 @pytest.mark.parametrize("scenario,action_type", CONFIGS)

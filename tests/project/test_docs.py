@@ -9,7 +9,7 @@ from pathlib import Path
 
 import formation_env
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_site_builds_strict(tmp_path):

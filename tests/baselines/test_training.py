@@ -16,8 +16,7 @@ from baselines.train_sb3 import train
 from formation_env import make_config
 from formation_env.scenarios import EVAL_SEED_BASE
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHIPPED = os.path.join(ROOT, refs.SHIPPED_MODEL)
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/<layer>/ is two below
 
 TINY = dict(n_steps=16, batch_size=96, n_epochs=2)
 
@@ -100,24 +99,22 @@ def test_a_missing_model_is_refused(tmp_path):
         load_meta(str(tmp_path / "nothing.zip"))
 
 
-@pytest.mark.skipif(not os.path.exists(SHIPPED), reason="no shipped model")
-def test_a_model_without_its_json_is_refused(tmp_path):
+def test_a_model_without_its_json_is_refused(tmp_path, shipped_model):
     lone = tmp_path / "lone.zip"
-    shutil.copyfile(SHIPPED, lone)
+    shutil.copyfile(shipped_model, lone)
     with pytest.raises(FileNotFoundError, match=r"has no .*lone\.json"):
         load_meta(str(lone))
 
 
-@pytest.mark.skipif(not os.path.exists(SHIPPED), reason="no shipped model")
-def test_shipped_model_beats_random_and_meets_its_recorded_scores():
-    meta = load_meta(SHIPPED)
+def test_shipped_model_beats_random_and_meets_its_recorded_scores(shipped_model):
+    meta = load_meta(shipped_model)
     assert meta["training_seconds"] <= 30 * 60
     with open(os.path.join(ROOT, "docs", "reference_scores.json")) as f:
         ref = json.load(f)
     n = 50  # the first quarter of the recorded episodes
     widen = np.sqrt(ref["episodes"] / n)  # an interval of n episodes is this much wider
     for scen in ("paper_obstacle", "forest", "wall", "u_trap"):
-        model = ev.evaluate(SHIPPED, scen, n, EVAL_SEED_BASE)["summary"]
+        model = ev.evaluate(shipped_model, scen, n, EVAL_SEED_BASE)["summary"]
         rand = ev.evaluate("random", scen, n, EVAL_SEED_BASE)["summary"]
         assert model["return"]["mean"] > rand["return"]["mean"]
         rec = ref["results"][scen][refs.SHIPPED_MODEL]

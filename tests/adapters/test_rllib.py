@@ -27,7 +27,7 @@ pytest.importorskip(
 import formation_env  # noqa: E402
 from formation_env.rllib import INFO_KEY, FormationMultiAgentEnv  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/<layer>/ is two below
 NETNS = os.path.join(ROOT, "bench", "ray_netns.sh")
 # Five-second episodes (50 agent steps) so that episodes end within two small iterations.
 SMOKE_ENV = {"episode_seconds": 5.0}

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from baselines import evaluate as ev
-from baselines import reference_scores as refs
 from baselines.sb3_policy import (
     ModelFileError,
     ModelFileNotFoundError,
@@ -23,8 +22,6 @@ from baselines.sb3_policy import (
 from baselines.train_sb3 import ENV_DEFAULTS
 from formation_env import make_config
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHIPPED = os.path.join(ROOT, refs.SHIPPED_MODEL)
 
 
 @pytest.fixture(scope="module")
@@ -180,13 +177,12 @@ def test_an_unreadable_or_stale_npz_is_named(model):
         load_model(model)
 
 
-@pytest.mark.skipif(not os.path.exists(SHIPPED), reason="no shipped model")
-def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path):
+def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path, shipped_model):
     """Models saved before the JSON recorded digests load as before; their parts are still checked."""
-    m, meta, (mean, _) = load_model(SHIPPED)
+    m, meta, (mean, _) = load_model(shipped_model)
     assert "files" not in meta and mean.shape == m.observation_space.shape == (66,)
     path = str(tmp_path / "shipped.zip")
-    for src, dst in ((SHIPPED, path), (meta_path(SHIPPED), meta_path(path))):
+    for src, dst in ((shipped_model, path), (meta_path(shipped_model), meta_path(path))):
         shutil.copy(src, dst)
     np.savez(norm_path(path), mean=np.zeros(3), var=np.ones(3))
     with pytest.raises(ModelFileError, match=r"shipped\.obs_norm\.npz: mean has shape \(3,\)"):

@@ -1,0 +1,78 @@
+"""Guidance from observations: the corrected setpoint kept clear (safe_setpoint) and the line of sight (not the paper's)."""
+
+import numpy as np
+
+from formation_env import apf
+
+P = apf.APFParams()
+
+
+def _one_obstacle_obs(rows: int, obstacle=(0.6, 0.25, 0.3)):
+    from formation_env.observations import ObservationLayout
+
+    layout = ObservationLayout(num_neighbors=1, num_obstacles=1, sensing_radius=2.0)
+    obs = np.zeros((rows, layout.dim), dtype=np.float32)
+    ob = layout.obstacle_slice.start
+    obs[:, ob : ob + 4] = [*obstacle, 1.0]
+    return layout, obs
+
+
+def test_safe_setpoint_keeps_corrections_clear_of_repulsors():
+    from formation_env.guidance import repulsors, safe_setpoint
+    from formation_env.observations import ObservationLayout
+
+    layout = ObservationLayout(num_neighbors=1, num_obstacles=1, sensing_radius=2.0)
+    obs = np.zeros((2, layout.dim), dtype=np.float32)
+    ob = layout.obstacle_slice.start
+    obs[:, ob : ob + 4] = [1.0, 0.0, 0.3, 1.0]  # a cylinder 1 m ahead
+    proposed = np.array([[1.6, 0.0, 0.0], [0.0, 1.0, 0.0]])  # through it / sideways, clear
+    fallback = np.array([[0.0, -0.7, 0.0], [0.0, -0.7, 0.0]])
+    out = safe_setpoint(repulsors(obs, layout, 0.15), P, proposed, fallback)
+    assert np.array_equal(out[0], fallback[0]) and np.array_equal(out[1], proposed[1])
+
+
+def test_line_of_sight_keeps_clear_setpoints_and_replaces_lines_that_cut_an_edge():
+    """A setpoint whose own clearance is fine but whose straight line cuts the obstacle's edge is
+    replaced by the nearest candidate with a clear line; clear lines and inactive rows are kept."""
+    from formation_env.guidance import line_clearance, line_of_sight, repulsors
+
+    layout, obs = _one_obstacle_obs(3)
+    reps = repulsors(obs, layout, 0.15)  # contact radius 0.45 about (0.6, 0.25)
+    sp = np.array(
+        [
+            [1.2, 0.0, 0.1],  # beyond the edge: the line passes 0.25 m from the centre
+            [0.0, -0.75, 0.1],  # away from it: clear
+            [1.2, 0.0, 0.1],
+        ]
+    )  # the first again, but the search did not run
+    assert apf.clearance(sp[:1, :2], *[r[:1] for r in reps])[0] >= P.margin  # admissible as an AP
+    assert line_clearance(sp[:1, None, :2], tuple(r[:1] for r in reps))[0, 0] < 0  # but the line cuts it
+    out = line_of_sight(sp, np.array([True, True, False]), reps, P)
+    assert np.array_equal(out[1:], sp[1:])
+    assert out[0, 2] == sp[0, 2] and line_clearance(out[:1, None, :2], tuple(r[:1] for r in reps))[0, 0] >= P.margin
+    # The nearest clear one among the candidates: the setpoint shortened, rings at the step and half of it.
+    ang = np.arange(24) * 2 * np.pi / 24
+    ring = np.stack([np.cos(ang), np.sin(ang)], -1)
+    cand = np.concatenate([sp[0, :2] * np.array([[2 / 3], [1 / 3]]), P.step * ring, 0.5 * P.step * ring])
+    clear = line_clearance(cand[None], tuple(r[:1] for r in reps))[0]
+    d = np.where(clear >= P.margin, np.linalg.norm(cand - sp[0, :2], axis=-1), np.inf)
+    assert np.allclose(out[0, :2], cand[np.argmin(d)])
+
+
+def test_line_of_sight_batched_equals_one_at_a_time():
+    from formation_env.guidance import line_of_sight, repulsors
+
+    rng = np.random.default_rng(3)
+    layout, obs = _one_obstacle_obs(40)
+    ob = layout.obstacle_slice.start
+    obs[:, ob : ob + 2] = rng.uniform(-1.0, 1.0, (40, 2))
+    reps = repulsors(obs, layout, 0.15)
+    sp = np.concatenate([rng.uniform(-0.75, 0.75, (40, 2)), np.zeros((40, 1))], axis=-1)
+    active = rng.uniform(size=40) < 0.8
+    out = line_of_sight(
+        sp.reshape(4, 10, 3), active.reshape(4, 10), tuple(r.reshape(4, 10, *r.shape[1:]) for r in reps), P
+    )
+    for i in range(40):
+        one = line_of_sight(sp[i], active[i], tuple(r[i] for r in reps), P)
+        assert np.array_equal(out.reshape(40, 3)[i], one)
+    assert not np.array_equal(out.reshape(40, 3), sp)  # some lines were not clear
