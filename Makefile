@@ -42,8 +42,8 @@ demo: $(STAMP)
 # Static checks first (seconds): the layering contract, lint and format, types; then the tests.
 check: $(STAMP)
 	$(BIN)/lint-imports
-	$(BIN)/ruff check formation_env baselines bench tests examples
-	$(BIN)/ruff format --check formation_env baselines bench tests examples
+	$(BIN)/ruff check formation_env baselines bench tests examples .ci docs notebooks/execute.py
+	$(BIN)/ruff format --check formation_env baselines bench tests examples .ci docs notebooks/execute.py
 	$(BIN)/mypy
 
 # The compat smoke tests of the libraries installed here fail rather than skip (tests/adapters/compat).
@@ -69,7 +69,7 @@ netns-tools:
 		(apt-get update -q && apt-get install -y -q util-linux iproute2)
 
 test-rllib: $(RLLIB_STAMP) netns-tools
-	$(RLLIB_VENV)/bin/python -m pytest tests/adapters/test_rllib.py -q
+	FORMATION_REQUIRE_RAY=1 $(RLLIB_VENV)/bin/python -m pytest tests/adapters/test_rllib.py -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/throughput.py

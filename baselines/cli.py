@@ -23,7 +23,7 @@ EXPECTED_ERRORS = (InputError, ResetNeeded, ValueError, TypeError, KeyError, OSE
 class ArgumentParser(argparse.ArgumentParser):
     """argparse whose errors are one line on stderr (``prog: error: message``), exit status 2."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 

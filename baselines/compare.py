@@ -75,16 +75,16 @@ def compare(
     if not (fps > 0 and speed > 0):
         raise ValueError(f"fps and speed must be positive, got fps={fps}, speed={speed}")
     opts = options or RenderOptions(width=width, side_height=70, font_size=10, show_legend=False)
-    panels, episodes = [], []
+    recorded, episodes = [], []
     for name in policies:
         cfg = config_for(name, scenario, **overrides)
-        frames = FrameList()
-        recorder = EpisodeRecorder({seed: frames}, opts, frame_dt=speed / fps)
+        sink = FrameList()
+        recorder = EpisodeRecorder({seed: sink}, opts, frame_dt=speed / fps)
         ep = run_episodes(make_policy(name, cfg, seed=seed), cfg, [seed], recorder=recorder)[0]
-        panels.append(frames)
+        recorded.append(sink)
         episodes.append(ep)
     hold = int(round(fps))  # a second on the last frame before the loop starts again
-    panels = [list(p) + [p[-1]] * hold for p in panels]
+    panels = [list(p) + [p[-1]] * hold for p in recorded]
     frames = side_by_side(
         panels, [policy_label(p) for p in policies] if labels is None else list(labels), [outcome(e) for e in episodes]
     )
@@ -147,8 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except (ValueError, TypeError, FileNotFoundError, ImportError) as e:
         ap.error(str(e))
-    for p, e in zip(labels or [policy_label(p) for p in policies], res["episodes"]):
-        print(f"{p}: {outcome(e)}")
+    for name, ep in zip(labels or [policy_label(p) for p in policies], res["episodes"]):
+        print(f"{name}: {outcome(ep)}")
     if res["note"]:
         print(res["note"])
     print(f"wrote {res['path']} ({res['frames']} frames, {res['bytes'] / 1e6:.2f} MB)")

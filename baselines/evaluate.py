@@ -28,6 +28,8 @@ from baselines.sb3_policy import load_meta
 from formation_env import validation as V
 from formation_env.config import FormationConfig, to_dict
 from formation_env.core import METRICS, FormationCore
+from formation_env.dynamics import POS
+from formation_env.render import EpisodeRecorder, RenderOptions, VideoWriter
 from formation_env.scenarios import make_config
 
 # Rates are proportions (Wilson interval); the rest are means (Student t interval).
@@ -71,16 +73,12 @@ def run_episodes(
         if recorder is not None:
             recorder.begin(core, chunk)
         finished: list[dict[str, Any] | None] = [None] * len(chunk)
-        traj = (
-            {
-                "positions": [core.state[..., 0:3].copy()],
-                "slots": [core.slots()[0]],
-                "alive": [core.alive.copy()],
-                "time": [core.time().copy()],
-            }
-            if record
-            else None
-        )
+        traj: dict[str, list[Any]] = {
+            "positions": [core.state[..., POS].copy()],
+            "slots": [core.slots()[0]],
+            "alive": [core.alive.copy()],
+            "time": [core.time().copy()],
+        }
         for _ in range(core.max_steps):
             try:
                 r = core.step(policy.act(obs))
@@ -93,11 +91,11 @@ def run_episodes(
             if recorder is not None:
                 recorder.capture(r)
             if record:
-                traj["positions"].append(core.state[..., 0:3].copy())
+                traj["positions"].append(core.state[..., POS].copy())
                 traj["slots"].append(core.slots()[0])
                 traj["alive"].append(core.alive.copy())
                 traj["time"].append(core.time().copy())
-            for e in np.flatnonzero(r.done):
+            for e in np.flatnonzero(r.done).tolist():
                 if finished[e] is None:
                     finished[e] = {"seed": int(chunk[e]), **core.episode_metrics(e)}
                     if bar is not None:
@@ -106,12 +104,13 @@ def run_episodes(
                 break
         if recorder is not None:
             recorder.end()
+        done = [f for f in finished if f is not None]  # every episode ends within max_steps
         if record:
-            for e, f in enumerate(finished):
+            for e, f in enumerate(done):
                 end = int(f["length"]) + 1
                 f["trajectory"] = {k: np.asarray(v)[:end, e] for k, v in traj.items()}
                 f["obstacles"] = core.obstacles[e][core.obstacle_mask[e]].copy()
-        results.extend(finished)
+        results.extend(done)
     if bar is not None:
         bar.close()
     return results
@@ -217,23 +216,20 @@ def evaluate(
     (and ``"videos"``, the files written, with ``video_dir``: one for each of the first
     ``video_episodes`` episodes, at the env's ``render_fps``)."""
     episodes = V.integer("episodes", episodes, 1)
-    seed = V.seed(seed)
-    if seed is None:
+    checked = V.seed(seed)
+    if checked is None:
         raise V.SeedTypeError("seed must be a non-negative integer (the first episode's), got None")
+    seed = checked
     cfg = config_for(policy_name, scenario, **overrides)
     policy = make_policy(policy_name, cfg, seed=seed)
     recorder = writers = None
     if video_dir is not None:
-        from formation_env.render import EpisodeRecorder, VideoWriter
-
         os.makedirs(video_dir, exist_ok=True)
         writers = {
             s: VideoWriter(os.path.join(video_dir, video_name(policy_name, scenario, s) + ".mp4"), 1.0 / cfg.agent_dt)
             for s in range(seed, seed + min(video_episodes, episodes))
         }
         if render_options is None:
-            from formation_env.render import RenderOptions
-
             render_options = RenderOptions(title=f"{policy_stem(policy_name)} on {scenario}")
         recorder = EpisodeRecorder(writers, render_options)
     eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder)

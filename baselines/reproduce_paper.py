@@ -31,6 +31,7 @@ from baselines import cli
 from baselines.evaluate import format_table, json_safe, run_episodes, summarize
 from baselines.registry import make_policy
 from formation_env import validation as V
+from formation_env.render import EpisodeRecorder, VideoWriter
 from formation_env.scenarios import make_config
 
 RUNS = (
@@ -117,8 +118,6 @@ def plot_run(ep: dict[str, Any], title: str, path: str, leader_xy: np.ndarray, q
 def _video_recorder(path: str, fps: float, seed: int):
     """A recorder of episode ``seed`` into ``path`` and its writer, or None (and why) without the video extra."""
     try:
-        from formation_env.render import EpisodeRecorder, VideoWriter
-
         writer = VideoWriter(path, fps)
     except ImportError as e:
         return None, None, str(e)

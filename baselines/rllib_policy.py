@@ -38,7 +38,7 @@ class RLlibPolicy(Policy):
                 f"the policy observes {want} but this config gives ({self.layout.dim},): evaluate it "
                 f"with its own settings ({', '.join(SPACE_KEYS)})"
             )
-        action_dim = 4 if self.config.action_type == "thrust_torque" else 3
+        action_dim = self.action_dim
         if tuple(meta["action_shape"]) != (action_dim,):
             raise ValueError(
                 f"the policy acts in {tuple(meta['action_shape'])} but this config's action type "

@@ -31,11 +31,13 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from baselines.atomic import atomic_write, atomic_write_json
 from baselines.evaluate import json_safe
-from baselines.sb3_policy import SPACE_KEYS
+from baselines.sb3_policy import SPACE_KEYS, meta_path
 from baselines.train_sb3 import ENV_DEFAULTS, git_commit
-from formation_env.config import make_config, to_dict
-from formation_env.scenarios import scenario_names
+from formation_env.config import to_dict
+from formation_env.core import FormationCore
+from formation_env.scenarios import make_config, scenario_names
 
 # PPO settings (RLlib names; --hyper overrides any of them). Train batch in env steps.
 DEFAULTS = dict(
@@ -189,8 +191,6 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
     the Gaussian's mean clipped to [-1, 1], (B, A)) and ``meta`` with its spaces beside it as JSON."""
     import torch
 
-    from baselines.sb3_policy import meta_path
-    from formation_env.core import FormationCore
     from formation_env.rllib import POLICY_ID
 
     module = algo.get_module(POLICY_ID)
@@ -210,7 +210,7 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
     batch = torch.export.Dim("batch", min=1, max=1 << 24)
     with torch.no_grad():
         program = torch.export.export(wrapper, (torch.zeros(4, dim),), dynamic_shapes=({0: batch},))
-    torch.export.save(program, path)
+    atomic_write(path, lambda f: torch.export.save(program, f))
     full = {
         **meta,
         "format": "torch.export",
@@ -219,8 +219,7 @@ def export_policy(algo, config, path: str, meta: dict[str, Any]) -> str:
         "action_low": -1.0,
         "action_high": 1.0,
     }
-    with open(meta_path(path), "w") as f:
-        json.dump(json_safe(full), f, indent=1)
+    atomic_write_json(meta_path(path), json_safe(full))  # after the program: a JSON names a whole export
     return path
 
 

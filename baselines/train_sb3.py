@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.atomic import atomic_write
+from baselines.atomic import atomic_write, atomic_write_bytes
 from baselines.evaluate import json_safe, run_episodes, summarize
 from baselines.sb3_policy import SB3Policy, save_model, write_meta
 from formation_env.config import to_dict
@@ -555,7 +555,7 @@ def _restore(path: str, run: _Run, cls, out: str):
         for name in ("best_model.zip", "best_model.obs_norm.npz"):  # the best model of this run's history
             if name in z.namelist():
                 data = z.read(name)
-                atomic_write(os.path.join(out, name), lambda f, d=data: f.write(d))
+                atomic_write_bytes(os.path.join(out, name), data)
             elif os.path.exists(os.path.join(out, name)):  # saved after the checkpoint, on a lost stretch
                 os.remove(os.path.join(out, name))
         if "best_model.zip" not in z.namelist() and os.path.exists(os.path.join(out, "best_model.json")):
@@ -579,7 +579,8 @@ def hyperparameters(algo: str, hyper: dict[str, Any]) -> dict[str, Any]:
     """The defaults with ``hyper`` over them: a deep copy (SB3 writes into the policy_kwargs it is given)."""
     params = copy.deepcopy({**DEFAULTS[algo], **hyper})
     if "policy_kwargs" in hyper:  # merged into the defaults' policy_kwargs, not replacing them
-        params["policy_kwargs"] = copy.deepcopy({**DEFAULTS[algo].get("policy_kwargs", {}), **hyper["policy_kwargs"]})
+        base: dict[str, Any] = dict(DEFAULTS[algo].get("policy_kwargs", {}))  # type: ignore[call-overload]
+        params["policy_kwargs"] = copy.deepcopy({**base, **hyper["policy_kwargs"]})
     return params
 
 
@@ -789,7 +790,9 @@ def _train(
         cbs[0].evaluate()
     path = os.path.join(out, "model.zip")
     meta = run.meta(model, venv)
-    save_model(model, path, meta, obs_norm=(venv.obs_rms.mean, venv.obs_rms.var))
+    rms = venv.obs_rms  # one RunningMeanStd: the observations are a Box, not a dict
+    assert not isinstance(rms, dict)
+    save_model(model, path, meta, obs_norm=(rms.mean, rms.var))
     if run.history:  # the best model by validation score, with its own JSON
         best = max(run.history, key=lambda r: r["score"])
         write_meta(

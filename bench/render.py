@@ -27,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 import formation_env  # noqa: E402
-from baselines.common import make_policy  # noqa: E402
+from baselines.registry import make_policy  # noqa: E402
 from formation_env.render import RenderOptions, VideoWriter, ffmpeg_available  # noqa: E402
 
 CONFIGS = {

@@ -28,10 +28,6 @@ from formation_env.rewards import RewardWeights
 from formation_env.validation import ConfigError, ConfigTypeError
 from formation_env.world import Bounds
 
-# Names kept here for the config's readers; the action types themselves live in
-# formation_env.actions, the residual's bases and gates in formation_env.guidance.
-ACTION_TYPES = tuple(ACTION_TYPE_OBJECTS)
-
 
 @dataclass(frozen=True)
 class FormationConfig:

@@ -378,6 +378,21 @@ class FormationCore:
         )
 
     @property
+    def end_flags(self) -> NDArray[np.int64]:
+        """(B, N): the OR of each agent's end-flag bits this episode (``formation_env.kernels.records.FLAG_*``), read-only."""
+        return _read_only(self._flags)
+
+    @property
+    def last_slot_error(self) -> NDArray[np.float64]:
+        """(B, N) m: each agent's slot error at its last step in the episode, NaN once it is out; read-only."""
+        return _read_only(self._last_err)
+
+    @property
+    def goal_time(self) -> NDArray[np.float64]:
+        """(B,) s: when each formation held its slots at the destination, inf until then; read-only."""
+        return _read_only(self._goal_time)
+
+    @property
     def state_dim(self) -> int:
         return self.num_agents * 13 + 5 + 4 * self.obstacles.shape[1]
 
@@ -389,3 +404,9 @@ def _formation_error(slot_error: NDArray) -> NDArray:
     sq = np.where(ok, slot_error, 0.0) ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, np.sqrt(sq.sum(axis=1) / np.maximum(count, 1)), np.inf)
+
+
+def _read_only(a: NDArray) -> NDArray:
+    view = a.view()
+    view.flags.writeable = False
+    return view

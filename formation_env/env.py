@@ -12,7 +12,9 @@ from pettingzoo import ParallelEnv
 from formation_env import validation as V
 from formation_env.config import FormationConfig, to_dict
 from formation_env.core import FormationCore
+from formation_env.dynamics import POS
 from formation_env.infos import EPISODE_KEY, start_measures
+from formation_env.kernels import records as R
 from formation_env.render import RenderMixin, RenderOptions, as_render_options
 from formation_env.rewards import TERMS
 from formation_env.scenarios import make_config
@@ -23,8 +25,8 @@ RENDER_MODES = ("human", "rgb_array")
 AGENT_SETS = ("dynamic", "fixed")
 
 
-# StepResult fields reported per agent in its info, under the same names (in the order of
-# StepResult.real's rows 0-1 and StepResult.events' rows 1-4).
+# StepResult fields reported per agent in its info, under the same names (slot error and
+# clearance, then the four end flags, as step() reads them from StepResult.real and .events).
 _AGENT_INFO = ("slot_error", "clearance", "obstacle_collision", "agent_collision", "crashed", "out_of_bounds")
 _INFO_KEYS = ("reward_terms",) + _AGENT_INFO
 
@@ -231,7 +233,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         obs = self.core.reset(seeds=[V.seed(seed)])[0]
         self._resets += 1
         self.agents = self.possible_agents[:]
-        self._trail = [self.core.state[0, :, 0:3].copy()]
+        self._trail = [self.core.state[0, :, POS].copy()]
         if self.render_mode == "human":
             self.render()
         slot_error, clearance = (v[0].tolist() for v in start_measures(self.core, [0]))
@@ -272,10 +274,12 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
         episode = self.core.episode_metrics(0) if r.done[0] else None
         # This env's row of every per-agent value as Python lists, in two calls: per-agent numpy
-        # scalars would cost more. real: slot_error, clearance, reward, the terms; events: terminated,
-        # then the four flags of _AGENT_INFO.
-        slot_error, clearance, reward, *terms = r.real[:, 0].tolist()
-        terminated, *flags = r.events[:, 0].tolist()
+        # scalars would cost more (rows named in formation_env.kernels.records).
+        real, events = r.real[:, 0].tolist(), r.events[:, 0].tolist()
+        slot_error, clearance, reward = real[R.REAL_SLOT_ERROR], real[R.REAL_CLEARANCE], real[R.REAL_REWARD]
+        terms = real[R.REAL_TERMS : R.REAL_TERMS + len(TERMS)]
+        terminated = events[R.EVENT_TERMINATED]
+        flags = [events[k] for k in (R.EVENT_OBSTACLE, R.EVENT_AGENT, R.EVENT_CRASH, R.EVENT_OUT_OF_BOUNDS)]
         truncated = bool(r.truncated[0])
         per_agent = list(zip(zip(*terms), slot_error, clearance, *flags))
         obs0 = r.obs[0]
@@ -305,7 +309,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
                 term = dict.fromkeys(acting, False)
         else:
             self.agents = [a for a in acting if not (term[a] or trunc[a])]
-        self._trail.append(self.core.state[0, :, 0:3].copy())
+        self._trail.append(self.core.state[0, :, POS].copy())
         if self.render_mode == "human":
             self.render()
         return obs, rew, term, trunc, infos

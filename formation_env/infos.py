@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env.core import FormationCore
+from formation_env.dynamics import POS
 
 EPISODE_KEY = "formation_episode"
 
@@ -22,7 +23,7 @@ def start_measures(core: FormationCore, envs: NDArray | list[int]) -> tuple[NDAr
     surface and the distance to any other quadrotor's surface (``inf`` when there is neither)."""
     envs = np.asarray(envs, dtype=np.int64)
     c = core.config
-    pos = core.state[envs, :, 0:3]  # (E, N, 3) m
+    pos = core.state[envs, :, POS]  # (E, N, 3) m
     lead = core.leader()[envs, 0:2]  # (E, 2) m
     target = np.concatenate(
         [lead[:, None, :] + core.offsets[None, :, 0:2], np.full(pos.shape[:2] + (1,), c.altitude)], axis=-1

@@ -40,6 +40,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formation_env.dynamics import POS, PSI, VEL
+
 Color = tuple[int, int, int]
 
 PALETTE: tuple[Color, ...] = (
@@ -225,7 +227,7 @@ class Scene:
         alive = core.alive[env].copy()
         slots = core.slots()[0][env]
         obstacles = core.obstacles[env][core.obstacle_mask[env]].copy()
-        pos = s[:, 0:3].copy()
+        pos = s[:, POS].copy()
         ep = core.episode_metrics(env)
         err = np.linalg.norm(pos - slots, axis=-1)[alive]
         if len(obstacles) and alive.any():
@@ -244,8 +246,8 @@ class Scene:
         return cls(
             bounds=cfg.bounds.as_array(),
             positions=pos,
-            velocities=s[:, 3:6].copy(),
-            yaw=s[:, 8].copy(),
+            velocities=s[:, VEL].copy(),
+            yaw=s[:, PSI].copy(),
             alive=alive,
             slots=slots,
             leader=core.leader()[env, :2].copy(),
@@ -832,7 +834,7 @@ class EpisodeRecorder:
         for e, seed in enumerate(seeds):
             if seed in self.sinks and seed not in self._finished:
                 self._open[e] = seed
-                self._trails[e] = [core.state[e, :, 0:3].copy()]
+                self._trails[e] = [core.state[e, :, POS].copy()]
                 self._next[e] = 0.0
                 self._frame(e, force=True)
 
@@ -850,7 +852,7 @@ class EpisodeRecorder:
         """After a step of the core given to :meth:`begin`; ``result`` its :class:`StepResult`."""
         core = self._core
         for e in list(self._open):
-            self._trails[e].append(core.state[e, :, 0:3].copy())
+            self._trails[e].append(core.state[e, :, POS].copy())
             done = bool(result.done[e])
             self._frame(e, force=done)
             if done:

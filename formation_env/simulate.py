@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formation_env import kernels
 from formation_env.control import SETPOINT_DIM, Gains, Limits
-from formation_env.dynamics import INPUT_DIM, STATE_DIM, QuadParams, check_state_and_input
+from formation_env.dynamics import INPUT_DIM, PHI, STATE_DIM, THETA, QuadParams, check_state_and_input
 from formation_env.kernels.records import (
     RAW,
     SETPOINT,
@@ -117,7 +117,7 @@ def step_response_metrics(size: float = 1.0, **kw) -> dict[str, dict[str, float]
             "rise_time": float(rise),
             "overshoot": float(max(y.max() - 1.0, 0.0)),
             "settling_time": float(settle),
-            "max_tilt_deg": float(np.rad2deg(np.abs(s[:, 6:8]).max())),
+            "max_tilt_deg": float(np.rad2deg(np.abs(s[:, [PHI, THETA]]).max())),
         }
     return res
 

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from formation_env import validation as V
 from formation_env.core import FormationCore, StepResult
+from formation_env.dynamics import POS
 from formation_env.infos import EPISODE_KEY, start_measures
 from formation_env.render import RenderMixin, RenderOptions, as_render_options, core_frame
 from formation_env.rewards import TERMS
@@ -111,7 +112,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         super().reset(seed=seed)
         obs = self.core.reset(seeds=[seed])[0].reshape(-1)
         self._done = False
-        self._trail = [self.core.state[0, :, 0:3].copy()]
+        self._trail = [self.core.state[0, :, POS].copy()]
         if self.render_mode == "human":
             self.render()
         slot_error, clearance = (v[0] for v in start_measures(self.core, [0]))
@@ -133,7 +134,7 @@ class FormationGymEnv(RenderMixin, gymnasium.Env[NDArray[np.float32], NDArray[np
         self._done = bool(terminated[0] or truncated[0])
         if self._done:
             info[EPISODE_KEY] = self.core.episode_metrics(0)
-        self._trail.append(self.core.state[0, :, 0:3].copy())
+        self._trail.append(self.core.state[0, :, POS].copy())
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
@@ -171,9 +172,8 @@ class FormationVectorEnv(VectorEnv):
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
-            first = int(seed)
-            V.seed(first)  # non-negative, or a clear error
-            seeds = [first + i for i in range(self.num_envs)]
+            first = V.seed(seed)  # a non-negative integer here, or a clear error
+            seeds = [int(first or 0) + i for i in range(self.num_envs)]
         else:
             if isinstance(seed, (str, bytes)) or not isinstance(seed, (list, tuple, np.ndarray)):
                 raise V.SeedTypeError(

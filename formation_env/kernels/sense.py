@@ -37,22 +37,15 @@ def _clip(v, low, high, c):
 
 
 @inline
-def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, nearest):
-    """Write agent ``i``'s observation (slot ``slot`` of env ``env``) into ``o`` (D,).
-
-    Returns ``(slot error (m), distance to the nearest sensed quadrotor's centre (m), how many
-    sensed quadrotors of higher index lie within contact distance)``: the neighbour scan is
-    shared with the contact tests.
-    """
+def _own(o, i, env, slot, state, formation, sensor):
+    """Agent ``i``'s own entries of ``o`` (slot error, velocities, attitude, rates, altitude);
+    the rest of ``o`` zeroed. Returns the slot error (m)."""
     low, high = sensor.low, sensor.high
-    k_nb, k_ob = sensor.num_neighbors, sensor.num_obstacles
-    first = i - slot
     px, py, pz = state[i, X], state[i, Y], state[i, Z]
     leader = formation.leader
     ex = leader[env, 0] + formation.offsets[slot, 0] - px
     ey = leader[env, 1] + formation.offsets[slot, 1] - py
     ez = sensor.altitude - pz
-    err = np.sqrt(ex * ex + ey * ey + ez * ez)
     own = (
         ex,
         ey,
@@ -75,7 +68,17 @@ def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, near
         o[c] = _clip(own[c], low, high, c)
     for c in range(OWN_DIM, o.shape[0]):
         o[c] = 0.0
-    # Neighbours: the k_nb nearest sensed agents within range, by insertion (ties: lower index first).
+    return np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@inline
+def _neighbors(o, i, first, state, sensed, world, sensor, nearest):
+    """The k nearest sensed agents of agent ``i``'s environment (agents ``first`` on) within the
+    sensing radius, nearest first (ties: lower index first), into ``o``. Returns ``(distance to
+    the nearest sensed quadrotor's centre, how many of higher index lie within contact)``."""
+    low, high = sensor.low, sensor.high
+    k_nb = sensor.num_neighbors
+    px, py, pz = state[i, X], state[i, Y], state[i, Z]
     contact = 2.0 * world.quad_radius
     best_d = nearest.neighbor_distance[i]
     best_j = nearest.neighbor_index[i]
@@ -105,31 +108,53 @@ def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, near
             o[c0 + c] = _clip(state[j, X + c] - state[i, X + c], low, high, c0 + c)
             o[c0 + 3 + c] = _clip(state[j, VX + c] - state[i, VX + c], low, high, c0 + 3 + c)
         o[c0 + 6] = 1.0
-    # Obstacles whose surface is within range, nearest surface first.
-    if k_ob > 0:
-        obstacles, mask = world.obstacles, world.obstacle_mask
-        best_s = nearest.obstacle_distance[i]
-        best_o = nearest.obstacle_index[i]
-        best_s[:] = np.inf
-        best_o[:] = -1
-        for j in range(obstacles.shape[1]):
-            if not mask[env, j]:
-                continue
-            dx = obstacles[env, j, 0] - px
-            dy = obstacles[env, j, 1] - py
-            s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
-            if s <= sensor.sensing_radius:
-                keep_nearest(best_s, best_o, k_ob, s, j)
-        base_ob = OWN_DIM + NEIGHBOR_DIM * k_nb
-        for q in range(k_ob):
-            j = best_o[q]
-            if j < 0:
-                break
-            c0 = base_ob + OBSTACLE_DIM * q
-            o[c0] = _clip(obstacles[env, j, 0] - px, low, high, c0)
-            o[c0 + 1] = _clip(obstacles[env, j, 1] - py, low, high, c0 + 1)
-            o[c0 + 2] = _clip(obstacles[env, j, 2], low, high, c0 + 2)
-            o[c0 + 3] = 1.0
+    return closest, touch
+
+
+@inline
+def _obstacles(o, i, env, state, world, sensor, nearest):
+    """The k obstacles of env ``env`` whose surface is nearest agent ``i`` within the sensing
+    radius, nearest surface first, into ``o``."""
+    low, high = sensor.low, sensor.high
+    k_ob = sensor.num_obstacles
+    px, py = state[i, X], state[i, Y]
+    obstacles, mask = world.obstacles, world.obstacle_mask
+    best_s = nearest.obstacle_distance[i]
+    best_o = nearest.obstacle_index[i]
+    best_s[:] = np.inf
+    best_o[:] = -1
+    for j in range(obstacles.shape[1]):
+        if not mask[env, j]:
+            continue
+        dx = obstacles[env, j, 0] - px
+        dy = obstacles[env, j, 1] - py
+        s = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2]
+        if s <= sensor.sensing_radius:
+            keep_nearest(best_s, best_o, k_ob, s, j)
+    base_ob = OWN_DIM + NEIGHBOR_DIM * sensor.num_neighbors
+    for q in range(k_ob):
+        j = best_o[q]
+        if j < 0:
+            break
+        c0 = base_ob + OBSTACLE_DIM * q
+        o[c0] = _clip(obstacles[env, j, 0] - px, low, high, c0)
+        o[c0 + 1] = _clip(obstacles[env, j, 1] - py, low, high, c0 + 1)
+        o[c0 + 2] = _clip(obstacles[env, j, 2], low, high, c0 + 2)
+        o[c0 + 3] = 1.0
+
+
+@inline
+def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, nearest):
+    """Write agent ``i``'s observation (slot ``slot`` of env ``env``) into ``o`` (D,).
+
+    Returns ``(slot error (m), distance to the nearest sensed quadrotor's centre (m), how many
+    sensed quadrotors of higher index lie within contact distance)``: the neighbour scan is
+    shared with the contact tests.
+    """
+    err = _own(o, i, env, slot, state, formation, sensor)
+    closest, touch = _neighbors(o, i, i - slot, state, sensed, world, sensor, nearest)
+    if sensor.num_obstacles > 0:
+        _obstacles(o, i, env, state, world, sensor, nearest)
     return err, closest, touch
 
 

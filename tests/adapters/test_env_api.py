@@ -7,7 +7,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 
 import formation_env
-from formation_env.config import ACTION_TYPES
+from formation_env.actions import ACTION_TYPES
 
 CONFIGS = [(s, a) for s in formation_env.scenario_names() for a in ACTION_TYPES]
 
@@ -55,7 +55,7 @@ def rollout(env, seed, steps, action_seed):
     return out
 
 
-@pytest.mark.parametrize("action_type", ACTION_TYPES)
+@pytest.mark.parametrize("action_type", list(ACTION_TYPES))
 def test_same_seed_same_trajectory_bit_for_bit(action_type):
     a = rollout(formation_env.parallel_env(action_type=action_type), 7, 300, 3)
     b = rollout(formation_env.parallel_env(action_type=action_type), 7, 300, 3)

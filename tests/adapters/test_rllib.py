@@ -18,6 +18,8 @@ import sys
 import numpy as np
 import pytest
 
+if os.environ.get("FORMATION_REQUIRE_RAY"):  # make test-rllib: a missing Ray fails, never skips
+    import ray.rllib  # noqa: F401
 pytest.importorskip(
     "ray.rllib",
     reason="Ray RLlib is not installed in this venv (make test runs this file in "

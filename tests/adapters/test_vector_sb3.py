@@ -9,7 +9,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
 import formation_env
-from formation_env.config import ACTION_TYPES
+from formation_env.actions import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.sb3 import make_vec_env
 from formation_env.vector import FormationGymEnv, FormationVectorEnv

@@ -23,7 +23,6 @@ from baselines.train_sb3 import ENV_DEFAULTS
 from formation_env import make_config
 
 
-
 @pytest.fixture(scope="module")
 def saved(tmp_path_factory):
     """An untrained PPO model saved by save_model: zip, obs_norm.npz and JSON with digests."""

@@ -34,15 +34,17 @@ def test_unknown_action_type_lists_the_valid_ones():
 
 
 def test_position_inverse_flies_the_setpoint():
-    cfg = formation_env.make_config("paper_open")
+    """from_setpoint's action, flown by the core step after step, takes every quadrotor to a
+    point given in the earth frame (each step aims at it from where the quadrotor is)."""
+    cfg = formation_env.make_config("paper_open", episode_seconds=8.0)
     core = FormationCore(cfg, 1)
-    obs = core.reset(seeds=[0])
-    setpoint = np.array([[[0.5, -0.25, 0.1], [1.9, 0.0, -0.9], [-1.0, 1.0, 0.0]]])
-    a = cfg.action.from_setpoint(setpoint, obs, cfg)
-    cmd = cfg.action.command(cfg)
-    # The kernel's POSITION mode flies p0 + a * scale: the setpoint back, to float32 rounding.
-    np.testing.assert_allclose(a * cmd.scale[:3], setpoint, atol=1e-6)
-    assert cmd.mode == POSITION
+    core.reset(seeds=[0])
+    goal = core.state[0, :, POS] + np.array([[1.5, -1.0, 0.4], [-0.8, 1.2, -0.3], [2.5, 0.0, 0.2]])
+    for _ in range(60):  # 6 s
+        obs = core.observe()
+        core.step(cfg.action.from_setpoint((goal - core.state[0, :, POS])[None], obs, cfg))
+    np.testing.assert_allclose(core.state[0, :, POS], goal, atol=0.02)
+    assert core.alive.all()
 
 
 def test_residual_inverse_is_the_correction_of_the_base_setpoint():

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 import formation_env
-from formation_env.config import ACTION_TYPES
+from formation_env.actions import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.kernels import PARALLEL_THRESHOLD
 from formation_env.kernels import records as R
 
 
-@pytest.mark.parametrize("action_type", ACTION_TYPES)
+@pytest.mark.parametrize("action_type", list(ACTION_TYPES))
 def test_env_i_of_a_batch_equals_a_single_env_over_a_whole_episode(action_type):
     cfg = formation_env.make_config("paper_obstacle", action_type=action_type)
     b = PARALLEL_THRESHOLD // cfg.num_agents + 7  # large enough for the threaded kernels
@@ -85,14 +85,14 @@ def test_step_bookkeeping_matches_a_numpy_recount():
         assert np.array_equal(r.truncated, np.full(b, t >= cfg.max_steps))
         assert np.array_equal(r.done, r.truncated | ~alive.any(axis=1))
         err = np.where(alive, r.slot_error, np.nan)
-        assert np.array_equal(core._last_err, err, equal_nan=True)
+        assert np.array_equal(core.last_slot_error, err, equal_nan=True)
         rms = np.sqrt(np.nansum(err**2, axis=1) / np.maximum((~np.isnan(err)).sum(axis=1), 1))
         newly = (t >= goal_step) & np.isinf(goal) & alive.all(axis=1) & (rms < cfg.success_tolerance)
         goal[newly] = t * cfg.agent_dt
         assert np.array_equal(r.reward, r.real[2]) and np.array_equal(sum(r.terms.values()), r.reward)
         if r.done.all():
             break
-    assert np.array_equal(core._flags, flags) and np.array_equal(core._goal_time, goal)
+    assert np.array_equal(core.end_flags, flags) and np.array_equal(core.goal_time, goal)
     assert np.isfinite(goal[: b // 2]).sum() >= 3 and (~alive[b // 2 :]).sum() >= 3  # both paths exercised
 
 
