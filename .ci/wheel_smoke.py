@@ -30,8 +30,9 @@ def main() -> int:
     repo = Path(args.repo).resolve()
 
     import gymnasium
-    import formation_env
+
     import baselines
+    import formation_env
     from baselines import APFPDPolicy
     from baselines.evaluate import run_episodes
     from baselines.sb3_policy import SB3Policy, load_meta
