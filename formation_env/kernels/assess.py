@@ -7,7 +7,7 @@ import numpy as np
 from numba import prange
 
 from formation_env.kernels.bookkeeping import close_env, record_agent
-from formation_env.kernels.compiling import inline, pick, serial_and_threaded
+from formation_env.kernels.compiling import flat_entries, inline, pick, serial_and_threaded
 from formation_env.kernels.contacts import end_flags
 from formation_env.kernels.records import (
     ENV_ROWS,
@@ -29,6 +29,12 @@ from formation_env.kernels.records import (
     REAL_SLOT_ERROR,
     REAL_TERMS,
     AgentOutputs,
+    Episode,
+    Formation,
+    Nearest,
+    Rules,
+    Sensor,
+    World,
 )
 from formation_env.kernels.sense import observe_agent
 from formation_env.rewards import NUM_TERMS, reward_terms
@@ -125,6 +131,24 @@ def _assess(
 
 
 _assess_serial, _assess_threaded = serial_and_threaded(_assess)
+_assess_serial_entry, _assess_threaded_entry = flat_entries(
+    _assess_serial,
+    _assess_threaded,
+    "state",
+    "sensed",
+    "actions",
+    "min_clearance",
+    "min_z",
+    Formation,
+    World,
+    Sensor,
+    Rules,
+    Episode,
+    Nearest,
+    AgentOutputs,
+    "env_flags",
+    namespace=globals(),
+)
 
 
 def assess(state, sensed, actions, min_clearance, min_z, formation, world, sensor, rules, episode, nearest):
@@ -137,7 +161,19 @@ def assess(state, sensed, actions, min_clearance, min_z, formation, world, senso
         np.empty((EVENT_ROWS, n), dtype=np.bool_),
     )
     env_flags = np.empty((ENV_ROWS, n // world.agents_per_env), dtype=np.bool_)
-    pick(_assess_serial, _assess_threaded, n)(
-        state, sensed, actions, min_clearance, min_z, formation, world, sensor, rules, episode, nearest, out, env_flags
+    pick(_assess_serial_entry, _assess_threaded_entry, n)(
+        state,
+        sensed,
+        actions,
+        min_clearance,
+        min_z,
+        *formation,
+        *world,
+        *sensor,
+        *rules,
+        *episode,
+        *nearest,
+        *out,
+        env_flags,
     )
     return out, env_flags

@@ -35,6 +35,36 @@ def serial_and_threaded(fn):
     return tuple(out)
 
 
+def flat_entries(serial, threaded, *parts, namespace: dict):
+    """Entries of the two variants of a kernel that take its records' fields flat.
+
+    ``parts`` name the kernel's parameters in order: a string for a plain argument, a record
+    class (a namedtuple of :mod:`formation_env.kernels.records`) for one whose fields are passed
+    flat and rebuilt inside compiled code. Why: numba types a namedtuple argument in Python at
+    every call (about 1.3 us each), an array or a scalar in C, and building the record inside
+    compiled code costs nothing. The entries are generated from the records' fields, so a record
+    that gains a field cannot shift the arguments, and are defined in ``namespace`` (the kernel
+    module's globals) with its file name, so that numba caches them beside the kernel.
+    """
+    params: list[str] = []
+    args: list[str] = []
+    for part in parts:
+        if isinstance(part, str):
+            params.append(part)
+            args.append(part)
+        else:
+            fields = [f"{part.__name__.lower()}_{name}" for name in part._fields]
+            params += fields
+            args.append(f"{part.__name__}({', '.join(fields)})")
+    entries = []
+    for body in (serial, threaded):
+        name = f"{body.__name__}_entry"
+        source = f"def {name}({', '.join(params)}):\n    return {body.__name__}({', '.join(args)})\n"
+        exec(compile(source, body.py_func.__code__.co_filename, "exec"), namespace)
+        entries.append(numba.njit(cache=True, error_model="numpy")(namespace[name]))
+    return tuple(entries)
+
+
 def pick(serial, threaded, agents: int):
     """The variant for a call over ``agents`` agents."""
     return threaded if agents >= PARALLEL_THRESHOLD else serial

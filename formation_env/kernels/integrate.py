@@ -28,8 +28,8 @@ from numba import prange
 
 from formation_env.control import SETPOINT_DIM, pd_law
 from formation_env.dynamics import STATE_DIM, accelerations, sincos
-from formation_env.kernels.compiling import inline, pick, serial_and_threaded
-from formation_env.kernels.records import POSITION, RAW, SETPOINT, THRUST_TORQUE
+from formation_env.kernels.compiling import flat_entries, inline, pick, serial_and_threaded
+from formation_env.kernels.records import POSITION, RAW, SETPOINT, THRUST_TORQUE, Command, Vehicle, World
 
 # The physics calls sincos by name: let compiled code resolve it, inlined.
 numba.extending.register_jitable(inline="always")(sincos)
@@ -245,6 +245,21 @@ def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_cl
 
 
 _advance_serial, _advance_threaded = serial_and_threaded(_advance)
+_advance_serial_entry, _advance_threaded_entry = flat_entries(
+    _advance_serial,
+    _advance_threaded,
+    "state",
+    "actions",
+    Command,
+    "live",
+    World,
+    Vehicle,
+    "dt",
+    "substeps",
+    "min_clearance",
+    "min_z",
+    namespace=globals(),
+)
 
 
 def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None):
@@ -255,7 +270,7 @@ def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_cl
     min_clearance = np.empty(n) if min_clearance is None else min_clearance
     min_z = np.empty(n) if min_z is None else min_z
     live = np.flatnonzero(alive)  # only the live agents fill the blocks
-    pick(_advance_serial, _advance_threaded, live.shape[0])(
-        state, actions, command, live, world, vehicle, dt, substeps, min_clearance, min_z
+    pick(_advance_serial_entry, _advance_threaded_entry, live.shape[0])(
+        state, actions, *command, live, *world, *vehicle, dt, substeps, min_clearance, min_z
     )
     return min_clearance, min_z

@@ -13,7 +13,8 @@ import numpy as np
 from numba import prange
 
 from formation_env.dynamics import PHI, PHI_DOT, PSI, PSI_DOT, THETA, THETA_DOT, VX, VY, VZ, X, Y, Z
-from formation_env.kernels.compiling import inline, pick, serial_and_threaded
+from formation_env.kernels.compiling import flat_entries, inline, pick, serial_and_threaded
+from formation_env.kernels.records import Formation, Nearest, Sensor, World
 from formation_env.observations import NEIGHBOR_DIM, OBSTACLE_DIM, OWN_DIM
 
 
@@ -175,6 +176,19 @@ def _sense(state, sensed, formation, world, sensor, nearest, obs, slot_error):
 
 
 _sense_serial, _sense_threaded = serial_and_threaded(_sense)
+_sense_serial_entry, _sense_threaded_entry = flat_entries(
+    _sense_serial,
+    _sense_threaded,
+    "state",
+    "sensed",
+    Formation,
+    World,
+    Sensor,
+    Nearest,
+    "obs",
+    "slot_error",
+    namespace=globals(),
+)
 
 
 def sense(state, sensed, formation, world, sensor, nearest):
@@ -182,5 +196,7 @@ def sense(state, sensed, formation, world, sensor, nearest):
     n = state.shape[0]
     obs = np.empty((n, sensor.low.shape[0]), dtype=np.float32)
     slot_error = np.empty(n)
-    pick(_sense_serial, _sense_threaded, n)(state, sensed, formation, world, sensor, nearest, obs, slot_error)
+    pick(_sense_serial_entry, _sense_threaded_entry, n)(
+        state, sensed, *formation, *world, *sensor, *nearest, obs, slot_error
+    )
     return obs, slot_error
