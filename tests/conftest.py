@@ -17,14 +17,20 @@ REPO = Path(__file__).resolve().parent.parent
 MODEL_SCENARIOS = ("forest_dense", "u_trap", "v_forest", "forest_6", "train_traps")
 
 # Property-based tests (tests/config/test_properties.py): "ci" by default, bounded for the suite's time
-# budget; HYPOTHESIS_PROFILE=thorough for many more examples (docs/reliability.md).
-from hypothesis import HealthCheck, settings  # noqa: E402
-
-settings.register_profile(
-    "ci", max_examples=100, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
-)
-settings.register_profile("thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+# budget; HYPOTHESIS_PROFILE=thorough for many more examples (docs/reliability.md). The venvs of
+# single libraries (make compat) run their smoke tests without hypothesis.
+try:
+    from hypothesis import HealthCheck, settings
+except ImportError:
+    settings = None
+if settings is not None:
+    settings.register_profile(
+        "ci", max_examples=100, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+    )
+    settings.register_profile(
+        "thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+    )
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session")
