@@ -1,8 +1,9 @@
-"""Atomic file writes: a temporary file in the target's directory, fsync, then ``os.replace``.
+"""Files that survive interruption: atomic writes, and zips read only once checked whole.
 
-A process killed at any point leaves either the previous file or the new one, never a mix; what
-it can leave is a temporary file named ``.NAME.XXXXXXXX.tmp`` beside the target, which readers
-ignore (they never look for that name).
+A write goes to a temporary file in the target's directory, is fsynced, then renamed onto the
+target (``os.replace``): a process killed at any point leaves either the previous file or the new
+one, never a mix; what it can leave is a temporary file named ``.NAME.XXXXXXXX.tmp`` beside the
+target, which readers ignore (they never look for that name).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import contextlib
 import json
 import os
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Callable
 from typing import IO, Any
 
@@ -55,3 +58,25 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     """``obj`` as indented JSON (NaN and infinities refused: make them ``None`` first)."""
     atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode())
+
+
+def read_checked_zip(
+    path: str, member: str, required: tuple[str, ...], error: type[Exception], kind: str, missing: str
+) -> Any:
+    """The JSON in ``member`` of the zip at ``path``, read once the zip is checked whole (every
+    member's CRC) and holds the ``required`` members. Any failure raises ``error`` naming the file:
+    a corrupt or unreadable ``kind`` (``"zip"``, ``"checkpoint"``), or ``missing`` (what the zip is
+    not, when a required member is absent)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+            if bad is not None:
+                raise error(f"{path}: corrupt {kind} (member {bad!r} fails its CRC check)")
+            absent = [m for m in required if m not in z.namelist()]
+            if absent:
+                raise error(f"{path}: {missing} (no {absent})")
+            return json.loads(z.read(member).decode("utf-8"))
+    except error:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
+        raise error(f"{path}: not a readable {kind}, truncated or corrupt ({type(e).__name__}: {e})") from None

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.atomic import atomic_write, atomic_write_json
+from baselines.atomic import atomic_write, atomic_write_json, read_checked_zip
 from baselines.common import Policy
 
 # Settings that shape the observation or the action: a model must be evaluated with its own.
@@ -140,21 +140,7 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
     raises :class:`ModelFileError` naming its file.
     """
     meta = load_meta(model_path)
-    try:
-        with zipfile.ZipFile(model_path) as z:
-            bad = z.testzip()
-            if bad is not None:
-                raise ModelFileError(f"{model_path}: corrupt zip (member {bad!r} fails its CRC check)")
-            names = set(z.namelist())
-            if not {"data", "policy.pth"} <= names:
-                raise ModelFileError(f"{model_path}: not an SB3 model (no 'data' and 'policy.pth' in the zip)")
-            data = json.loads(z.read("data").decode("utf-8"))
-    except ModelFileError:
-        raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
-        raise ModelFileError(
-            f"{model_path}: not a readable zip, truncated or corrupt ({type(e).__name__}: {e})"
-        ) from None
+    data = read_checked_zip(model_path, "data", ("data", "policy.pth"), ModelFileError, "zip", "not an SB3 model")
     held = [a for a, keys in _ALGO_MARKERS.items() if all(k in data for k in keys)]
     if held and meta["algo"] not in held:
         raise ModelFileError(

@@ -38,13 +38,12 @@ import subprocess
 import sys
 import time
 import zipfile
-import zlib
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from baselines.atomic import atomic_write, atomic_write_bytes
+from baselines.atomic import atomic_write, atomic_write_bytes, read_checked_zip
 from baselines.evaluate import json_safe, run_episodes, summarize
 from baselines.sb3_policy import SB3Policy, save_model, write_meta
 from formation_env.config import to_dict
@@ -364,21 +363,14 @@ def list_checkpoints(out: str) -> list[str]:
 
 def read_checkpoint(path: str) -> dict[str, Any]:
     """The ``state.json`` of a checkpoint after checking the whole file; raises CheckpointError."""
-    try:
-        with zipfile.ZipFile(path) as z:
-            bad = z.testzip()
-            if bad is not None:
-                raise CheckpointError(f"{path}: member {bad!r} fails its CRC check")
-            missing = [m for m in _CHECKPOINT_MEMBERS if m not in z.namelist()]
-            if missing:
-                raise CheckpointError(f"{path}: not a whole checkpoint, truncated or corrupt (no {missing})")
-            state = json.loads(z.read("state.json").decode("utf-8"))
-    except CheckpointError:
-        raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
-        raise CheckpointError(
-            f"{path}: not a readable checkpoint, truncated or corrupt ({type(e).__name__}: {e})"
-        ) from None
+    state = read_checked_zip(
+        path,
+        "state.json",
+        _CHECKPOINT_MEMBERS,
+        CheckpointError,
+        "checkpoint",
+        "not a whole checkpoint, truncated or corrupt",
+    )
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(
             f"{path}: checkpoint format {state.get('format') if isinstance(state, dict) else None!r};"

@@ -60,9 +60,9 @@ class ActionType:
         nothing, as :meth:`formation_env.core.FormationCore.observe`)."""
 
     def kernel_actions(self, actions: NDArray[np.float64], cache: Any, config: Any) -> NDArray[np.float64]:
-        """The checked actions (B, N, A) as the kernel's per-agent inputs (B N, A')."""
+        """The checked actions (B, N, A), C-contiguous, as the kernel's per-agent inputs (B N, A')."""
         b, n = actions.shape[:2]
-        return np.ascontiguousarray(actions).reshape(b * n, -1)
+        return actions.reshape(b * n, -1)
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
         """The action (..., dim) that flies the position ``setpoint`` (..., 3), relative to the

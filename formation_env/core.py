@@ -129,6 +129,7 @@ class FormationCore:
         self._acc = np.zeros((ACC_ROWS, b))
         self._acc[ACC_MIN_CLEARANCE] = np.inf
         self._flags = np.zeros((b, n), dtype=np.int64)
+        self._world = World(n, self.obstacles, self.obstacle_mask, float(c.quad_radius))
         self._vehicle = Vehicle(c.quad.as_array(), c.gains.as_array(), c.limits.as_array(c.quad))
         self._command = self.action.command(c)
         self._sensor = sensor_of(self.layout, c.altitude)
@@ -264,7 +265,7 @@ class FormationCore:
         active = self.alive.copy()
         flat_active = active.reshape(-1)
         state = self.state.reshape(b * n, STATE_DIM)
-        world = World(n, self.obstacles, self.obstacle_mask, float(c.quad_radius))
+        world = self._world
         min_clear, min_z = kernels.advance(
             state,
             kernel_actions,
@@ -283,7 +284,7 @@ class FormationCore:
         out, env_flags = kernels.assess(
             state,
             flat_active,
-            np.ascontiguousarray(actions).reshape(b * n, -1),
+            actions.reshape(b * n, -1),
             min_clear,
             min_z,
             Formation(self._leader_table[self.steps], self._offsets_xy),

@@ -211,7 +211,6 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.agent_dt}
         self._trail: list[NDArray] = []
         self._viewer = None
-        self._resets = 0  # a step before the first reset is refused; one after the episode's end returns empties
 
     # ------------------------------------------------------------------ spaces
     def _check_agent(self, agent: str) -> int:
@@ -231,7 +230,6 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         """Start an episode. ``seed`` (None or a non-negative integer) seeds the start perturbation
         and any generated layout; ``options`` is not used."""
         obs = self.core.reset(seeds=[V.seed(seed)])[0]
-        self._resets += 1
         self.agents = self.possible_agents[:]
         self._trail = [self.core.state[0, :, POS].copy()]
         if self.render_mode == "human":
@@ -245,7 +243,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     # -------------------------------------------------------------------- step
     def step(self, actions: dict[str, Any]):
         if not self.agents:
-            if self._resets == 0:
+            if self.core.rngs[0] is None:  # never reset: the core has no generator for it yet
                 raise V.ResetNeeded("step() before the first reset(): call reset() first")
             return {}, {}, {}, {}, {}  # the episode is over: nothing acts, nothing changes (see Episode End)
         if not isinstance(actions, dict):

@@ -309,7 +309,7 @@ def seed(v: Any, name: str = "seed") -> int | None:
 
 # ----------------------------------------------------------------- actions
 def action_array(actions: Any, shape: tuple[int, ...], name: str = "actions") -> NDArray[np.float64]:
-    """``actions`` as a float64 array of ``shape``: real numbers only (int or float dtypes; not
+    """``actions`` as a C-contiguous float64 array of ``shape``: real numbers only (int or float dtypes; not
     bool, complex, strings or objects). Finiteness is checked by :func:`step_actions`."""
     if isinstance(actions, (str, bytes)):
         raise ActionTypeError(f"{name} must be a numeric array of shape {shape}, got {short(actions)}")
@@ -323,7 +323,7 @@ def action_array(actions: Any, shape: tuple[int, ...], name: str = "actions") ->
         )
     if a.shape != shape:
         raise ActionError(f"{name} must have shape {shape}, got {a.shape}")
-    return a.astype(np.float64, copy=False)
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def finite_actions(a: NDArray[np.float64]) -> None:
