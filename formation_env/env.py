@@ -41,7 +41,7 @@ def _placeholder_info(slot_error: float, clearance: float, active: bool) -> dict
 
 def check_action(agent: str, action: Any, dim: int) -> NDArray[np.float64]:
     """One agent's action as a float array of shape (dim,); raises ActionTypeError unless real
-    numbers, ActionError on a wrong shape (the caller checks for NaN and inf, once for all agents)."""
+    numbers, ActionError on a wrong shape (the core's step checks for NaN and inf, once for all agents)."""
     return V.action_array(action, (dim,), f"action for {agent}")
 
 
@@ -259,15 +259,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
         batch = np.zeros((1, self.num_agents_total, dim))
         for a in flying:  # actions for agents whose episode has ended are ignored
             batch[0, self._index[a]] = check_action(a, actions[a], dim)
-        if not np.isfinite(batch).all():  # name the agent
-            for a in flying:
-                if not np.isfinite(batch[0, self._index[a]]).all():
-                    raise V.ActionError(
-                        f"action for {a} contains NaN or infinite values: {batch[0, self._index[a]].tolist()}",
-                        0,
-                        self._index[a],
-                    )
-        r = self.core.step(batch)
+        r = self.core.step(batch)  # which refuses NaN and inf, naming the agent (quad_i of environment 0)
         acting = self.agents
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
         episode = self.core.episode_metrics(0) if r.done[0] else None
