@@ -16,6 +16,7 @@ import json
 import math
 import os
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -50,6 +51,7 @@ def run_episodes(
     record: bool = False,
     progress: bool = False,
     recorder: Any = None,
+    cost: dict[str, float] | None = None,
 ) -> list[dict[str, Any]]:
     """Fly one episode per seed; returns per-episode metrics (and trajectories if ``record``).
 
@@ -57,8 +59,14 @@ def run_episodes(
     ``positions`` (T+1, N, 3), ``slots`` (T+1, N, 3), ``alive`` (T+1, N) and ``time`` (T+1,).
     ``recorder``: a :class:`formation_env.render.EpisodeRecorder` that draws the episodes of the
     seeds it has sinks for, as the batch flies (it only reads the core).
+    ``cost``: a dict to which the wall time of the policy's ``act`` and of the core's ``step``
+    (``policy_s``, ``env_s``) and the agent steps they took (``agent_steps``: steps times the
+    batch's quadrotors, ended ones included) are added.
     """
     seeds = list(seeds)
+    cost = {} if cost is None else cost
+    for key in ("policy_s", "env_s", "agent_steps"):
+        cost.setdefault(key, 0.0)
     results: list[dict[str, Any]] = []
     bar = None
     if progress:
@@ -89,7 +97,13 @@ def run_episodes(
         }
         for _ in range(core.max_steps):
             try:
-                r = core.step(policy.act(obs))
+                t0 = time.perf_counter()
+                actions = policy.act(obs)
+                t1 = time.perf_counter()
+                r = core.step(actions)
+                cost["policy_s"] += t1 - t0
+                cost["env_s"] += time.perf_counter() - t1
+                cost["agent_steps"] += obs.shape[0] * obs.shape[1]
             except V.ActionError as err:  # name the policy and the episode's seed
                 where = f" (seed {chunk[err.env_index]})" if err.env_index is not None else ""
                 raise V.ActionError(
@@ -154,6 +168,17 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
             half = float(stats.t.ppf(0.975, n - 1)) * float(fin.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
             out[m] = {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
     return out
+
+
+def per_agent_step(cost: dict[str, float]) -> dict[str, float]:
+    """Microseconds of wall time per agent step of the policy's ``act`` and of the core's
+    ``step``, from what :func:`run_episodes` added to ``cost``."""
+    n = max(cost["agent_steps"], 1.0)
+    return {
+        "policy_us": 1e6 * cost["policy_s"] / n,
+        "env_us": 1e6 * cost["env_s"] / n,
+        "agent_steps": cost["agent_steps"],
+    }
 
 
 LABELS = {
@@ -246,13 +271,15 @@ def evaluate(
         if render_options is None:
             render_options = RenderOptions(title=f"{policy_stem(policy_name)} on {scenario}")
         recorder = EpisodeRecorder(writers, render_options)
-    eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder)
+    cost: dict[str, float] = {}
+    eps = run_episodes(policy, cfg, range(seed, seed + episodes), progress=progress, recorder=recorder, cost=cost)
     out = {
         "policy": policy_name,
         "scenario": scenario,
         "episodes_run": episodes,
         "seed": seed,
         "summary": summarize(eps),
+        "cost": per_agent_step(cost),
         "episodes": eps,
         "config": to_dict(cfg),
     }

@@ -7,10 +7,11 @@ of wind speed and sensing noise.
     python -m baselines.reference_scores --episodes 500 --family-episodes 64 --out docs/reference_scores
     python -m baselines.reference_scores --sections families,agents --family-episodes 64
     python -m baselines.reference_scores --sections robustness --robust-episodes 128
+    python -m baselines.reference_scores --sections swarms --swarm-episodes 16
 
 Writes ``OUT.json`` (every metric: mean, 95% interval, n; per section, scenario and policy) and
 ``OUT.md`` (the tables), with the commit and the command of each section. ``--sections`` picks
-what is computed (``suite``, ``families``, ``agents``, ``robustness``); the others are kept from an existing
+what is computed (``suite``, ``families``, ``agents``, ``robustness``, ``swarms``); the others are kept from an existing
 ``OUT.json``. Episodes use the evaluation seeds (``EVAL_SEED_BASE`` = 10,000 on); the baselines
 fly each scenario's own settings, a saved model its own (``model.json``).
 """
@@ -31,7 +32,7 @@ from baselines import cli
 from baselines.evaluate import LABELS, evaluate, json_safe
 from baselines.sb3_policy import load_meta
 from baselines.train_sb3 import git_commit
-from formation_env.scenarios import EVAL_SEED_BASE, SUITE
+from formation_env.scenarios import EVAL_SEED_BASE, SUITE, SWARMS
 from formation_env.scenarios.airframes import LIGHT_WIND, STRONG_WIND
 from formation_env.scenarios.families import AGENT_SWEEP, FAMILIES
 from formation_env.scenarios.sensing import REALISTIC
@@ -54,7 +55,7 @@ TABLE_METRICS = (
 
 # The generalisation sections: the two classical baselines and the shipped policy.
 HELD_OUT_POLICIES = ("apf", "apf_los", SHIPPED_MODEL)
-SECTIONS = ("suite", "families", "agents", "robustness")
+SECTIONS = ("suite", "families", "agents", "robustness", "swarms")
 GENERAL_METRICS = (
     "success",
     "agents_collided",
@@ -69,9 +70,7 @@ BASELINES = ("apf", "apf_los")
 NOTES = {
     "families": "The shipped policy was trained on `{trained_on}` (its model JSON); none of these families was in "
     "its training.",
-    "agents": "The shipped policy was trained on three quadrotors and flies these zero-shot. Time to goal is "
-    "missing (-) for 12 and 24 quadrotors: the core's threaded step (batches of 512 agents or more, here 64 x 12 "
-    "and 64 x 24) does not record it; the other metrics are those of smaller batches, to the bit.",
+    "agents": "The shipped policy was trained on three quadrotors and flies these zero-shot.",
 }
 
 
@@ -164,13 +163,16 @@ def policy_label(p: str) -> str:
     )
 
 
-def compute(policies: Sequence[str], scenarios: Sequence[str], episodes: int, progress: bool = False) -> dict[str, Any]:
+def compute(
+    policies: Sequence[str], scenarios: Sequence[str], episodes: int, progress: bool = False, with_cost: bool = False
+) -> dict[str, Any]:
+    """Each policy on each scenario: its summary (with ``with_cost``, also its ``cost`` per agent step)."""
     results: dict[str, Any] = {}
     for scen in scenarios:
         results[scen] = {}
         for pol in policies:
             r = evaluate(pol, scen, episodes, EVAL_SEED_BASE, progress=progress)
-            results[scen][pol] = r["summary"]
+            results[scen][pol] = {**r["summary"], "cost": r["cost"]} if with_cost else r["summary"]
     return results
 
 
@@ -216,6 +218,8 @@ def markdown(data: dict[str, Any]) -> str:
             lines += general_markdown(data[key], title)
     if "robustness" in data:
         lines += robust_markdown(data["robustness"], data.get("results", {}))
+    if "swarms" in data:
+        lines += swarm_markdown(data["swarms"])
     return "\n".join(lines)
 
 
@@ -375,6 +379,53 @@ def robust_markdown(section: dict[str, Any], suite: dict[str, Any]) -> list[str]
     return lines
 
 
+SWARM_NOTE = (
+    "Every episode of a cell flies in one batch ({episodes} formations side by side). Cost: microseconds of "
+    "wall time per agent step, of the policy's `act` (observations to actions, NumPy for the baselines, the "
+    "network and the APF + PD guidance it corrects for the shipped policy) and of the core's step (the "
+    "compiled physics, sensing with the cell list and bookkeeping); ended quadrotors are counted, and the "
+    "machine (2 cores) ran other work beside it, so compare the rows with each other. The shipped policy "
+    "flies zero-shot: trained on three quadrotors, it observes its two nearest neighbours and eight nearest "
+    "obstacles (its model JSON). Success needs every quadrotor of the swarm in its slot with none lost, so it "
+    "is rare at this size: agents collided and the final formation error say more."
+)
+
+
+def swarm_markdown(section: dict[str, Any]) -> list[str]:
+    """The swarm section: a row per scenario and policy, with the cost per agent step."""
+    n = section["episodes"]
+    metrics = GENERAL_METRICS + ("final_formation_error",)
+    lines = [
+        "## Swarms",
+        "",
+        f"{n} evaluation episodes per cell (seeds {EVAL_SEED_BASE} to {EVAL_SEED_BASE + n - 1}); produced by "
+        f"`{section['command']}` at commit `{section['commit']}`. {section.get('note', '')}".rstrip(),
+        "",
+        "| scenario | policy | "
+        + " | ".join(LABELS[m] for m in metrics)
+        + " | policy (us / agent step) | core step (us / agent step) |",
+        "|---|---|" + "---|" * (len(metrics) + 2),
+    ]
+    for scen, by_policy in section["results"].items():
+        for pol, s in by_policy.items():
+            cells = " | ".join(_cell(s[m], m) if m in s else "-" for m in metrics)
+            cost = s.get("cost", {})
+            lines.append(
+                f"| {scen} | {policy_label(pol)} | {cells} | {cost.get('policy_us', float('nan')):.3g} | "
+                f"{cost.get('env_us', float('nan')):.3g} |"
+            )
+    lost = [(scen, why) for scen, by in section["results"].items() for why in losses(by, SHIPPED_MODEL)]
+    lines += [
+        "",
+        f"Where {policy_label(SHIPPED_MODEL)} clearly loses to the better classical baseline "
+        "(95% intervals apart): "
+        + ("; ".join(f"**{scen}**: {why}" for scen, why in lost) if lost else "nowhere")
+        + ".",
+        "",
+    ]
+    return lines
+
+
 def trained_on(model: str) -> str:
     """The scenario a saved model was trained on, from its JSON."""
     try:
@@ -426,12 +477,14 @@ def _main(argv: Sequence[str] | None = None) -> int:
         default=",".join(SECTIONS),
         type=cli.listed(_section),
         help="comma-separated: suite, families (the held-out layout families), agents (the agent-count "
-        "sweep), robustness (realistic scenarios, wind and noise sweeps); the others are kept from OUT.json",
+        "sweep), robustness (realistic scenarios, wind and noise sweeps), swarms (64 and 256 quadrotors); the others "
+        "are kept from OUT.json",
     )
     ap.add_argument("--robust-episodes", type=cli.positive_int, default=128, help="episodes per cell of robustness")
     ap.add_argument(
         "--family-episodes", type=cli.positive_int, default=64, help="episodes per cell of families and agents"
     )
+    ap.add_argument("--swarm-episodes", type=cli.positive_int, default=16, help="episodes per cell of swarms")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     policies, scenarios = args.policies, args.scenarios
@@ -474,6 +527,16 @@ def _main(argv: Sequence[str] | None = None) -> int:
             "commit": commit,
             "results": compute_cells(general, cells, args.robust_episodes, not args.no_progress),
             "note": ROBUST_NOTE,
+        }
+    if "swarms" in args.sections:
+        data["swarms"] = {
+            "episodes": args.swarm_episodes,
+            "policies": general,
+            "scenarios": list(SWARMS),
+            "command": command,
+            "commit": commit,
+            "results": compute(general, SWARMS, args.swarm_episodes, not args.no_progress, with_cost=True),
+            "note": SWARM_NOTE.format(episodes=args.swarm_episodes),
         }
     cli.atomic_write(args.out + ".json", json.dumps(json_safe(data), indent=1))
     cli.atomic_write(args.out + ".md", markdown(data))

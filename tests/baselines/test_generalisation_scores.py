@@ -11,7 +11,7 @@ import pytest
 import formation_env
 from baselines import APFPDPolicy, PDPolicy
 from baselines import reference_scores as refs
-from baselines.evaluate import run_episodes, summarize
+from baselines.evaluate import per_agent_step, run_episodes, summarize
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PUBLISHED = os.path.join(ROOT, "docs", "reference_scores.json")
@@ -80,3 +80,34 @@ def test_published_generalisation_cells_reproduce(section, scen, pol):
         for k in ("mean", "low", "high"):
             a, b = s[k], got[m][k]
             assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (m, k)
+
+
+def test_cost_per_agent_step_counts_every_step_of_the_batch():
+    cfg = formation_env.make_config("paper_obstacle", episode_seconds=3.0)
+    cost: dict[str, float] = {}
+    eps = run_episodes(APFPDPolicy(cfg), cfg, [10_000, 10_001], cost=cost)
+    steps = max(int(e["length"]) for e in eps)  # the batch steps until its last episode ends
+    assert cost["agent_steps"] == steps * 2 * cfg.num_agents
+    assert cost["policy_s"] > 0 and cost["env_s"] > 0
+    per = per_agent_step(cost)
+    assert per["env_us"] == pytest.approx(1e6 * cost["env_s"] / cost["agent_steps"])
+
+
+@pytest.mark.skipif(not os.path.exists(PUBLISHED), reason="no scores yet")
+def test_published_swarm_cell_reproduces_and_shows_its_cost():
+    with open(PUBLISHED) as f:
+        ref = json.load(f)
+    if "swarms" not in ref:
+        pytest.skip("no swarms section")
+    sec, scen, pol = ref["swarms"], "swarm_64_forest", "apf"
+    got = refs.compute([pol], [scen], sec["episodes"], with_cost=True)[scen][pol]
+    published = sec["results"][scen][pol]
+    for m, s in published.items():
+        if m == "cost":  # wall time: not reproducible, only present
+            assert s["policy_us"] > 0 and s["env_us"] > 0 and s["agent_steps"] == got["cost"]["agent_steps"]
+            continue
+        for k in ("mean", "low", "high"):
+            a, b = s[k], got[m][k]
+            assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (m, k)
+    table = "\n".join(refs.swarm_markdown(sec))
+    assert "| swarm_256_forest | APF + PD, line of sight |" in table and "core step (us / agent step)" in table
