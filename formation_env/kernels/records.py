@@ -109,13 +109,15 @@ AgentOutputs = namedtuple("AgentOutputs", "obs real events")
 """Per agent: ``obs`` (n, D) float32, ``real`` (REAL_ROWS, n), ``events`` (EVENT_ROWS, n)."""
 
 Nearest = namedtuple(
-    "Nearest", "neighbor_distance neighbor_index obstacle_distance obstacle_index cell_start cell_items"
+    "Nearest", "neighbor_distance neighbor_index obstacle_distance obstacle_index cell_start cell_items cell_points"
 )
 """Scratch for the neighbour search: rows (n, max(k, 1)) for the k-nearest insertion of the
 neighbours and obstacles; the cell list of each environment's agents, ``cell_start`` (B, C + 1)
 (the agents of cell ``c`` of env ``e`` are ``cell_items[e N + cell_start[e, c] : e N +
-cell_start[e, c + 1]]``, C cells at most) and ``cell_items`` (n,), or both empty ((0, 1) and
-(0,)): every pair is compared (see :func:`formation_env.kernels.sense.build_cells`)."""
+cell_start[e, c + 1]]``, C cells at most), ``cell_items`` (n,) and ``cell_points`` (n, 3), the
+items' positions in the same order (so that a cell's scan reads memory in sequence), or all three
+empty ((0, 1), (0,) and (0, 3)): every pair is compared (see
+:func:`formation_env.kernels.sense.build_cells`)."""
 
 # From this many agents per environment, the neighbour search uses a cell list (the same
 # neighbours, order and bits as comparing every pair, docs/swarms.md); below, every pair.
@@ -141,4 +143,5 @@ def nearest_scratch(
         np.empty((n, ko), dtype=np.int64),
         np.zeros((envs, max(CELLS_PER_AGENT * per_env, 16) + 1 if cells else 1), dtype=np.int64),
         np.zeros(n if cells else 0, dtype=np.int64),
+        np.zeros((n if cells else 0, 3)),
     )

@@ -92,7 +92,7 @@ def build_cells(env, first, state, sensed, world, sensor, nearest):
     """Sort env ``env``'s sensed agents (agents ``first`` on) into square cells of side ``h`` over
     their bounding box, ``x0, y0`` its corner, ``nx`` by ``ny`` cells (at most the cell list's
     capacity: ``h`` is the search radius plus twice CELL_MARGIN, doubled until they fit), into
-    ``nearest.cell_start[env]`` and ``nearest.cell_items``. Returns ``(x0, y0, h, nx, ny)``;
+    ``nearest.cell_start[env]``, ``nearest.cell_items`` and their positions ``nearest.cell_points``. Returns ``(x0, y0, h, nx, ny)``;
     ``nx = 0``: no cell list (none allocated, no agent sensed, or a position not finite), every
     pair is compared."""
     start = nearest.cell_start
@@ -124,10 +124,13 @@ def build_cells(env, first, state, sensed, world, sensor, nearest):
             row[_cell_of(state[j, X], state[j, Y], x0, y0, h, nx, ny) + 1] += 1
     for c in range(nx * ny):
         row[c + 1] += row[c]
+    points = nearest.cell_points
     for j in range(first, first + world.agents_per_env):  # in increasing index within a cell
         if sensed[j]:
             c = _cell_of(state[j, X], state[j, Y], x0, y0, h, nx, ny)
-            items[first + row[c]] = j
+            q = first + row[c]
+            items[q] = j
+            points[q, 0], points[q, 1], points[q, 2] = state[j, X], state[j, Y], state[j, Z]
             row[c] += 1
     for c in range(nx * ny, 0, -1):  # the write positions back to the cells' starts
         row[c] = row[c - 1]
@@ -135,33 +138,56 @@ def build_cells(env, first, state, sensed, world, sensor, nearest):
     return x0, y0, h, nx, ny
 
 
-@inline
-def _consider(i, j, px, py, pz, state, closest, touch, contact, k_nb, radius, best_d, best_j):
-    """Agent ``j`` seen from agent ``i`` at ``(px, py, pz)``: the nearest distance and the count
-    of touching agents of higher index updated (returned), and ``j`` kept among the k nearest
-    within ``radius`` by (distance, index), so that every pair and the cell list, which visit
-    the agents in different orders, keep the same ones in the same order."""
-    dx = state[j, X] - px
-    dy = state[j, Y] - py
-    dz = state[j, Z] - pz
-    d = np.sqrt(dx * dx + dy * dy + dz * dz)
-    if d < closest:
-        closest = d
-    if j > i and d < contact:
-        touch += 1
-    if k_nb > 0 and d <= radius:
-        keep_nearest_indexed(best_d, best_j, k_nb, d, j)
-    return closest, touch
+# The relative margin by which a squared distance may exceed the square of a bound and its root
+# still meet the bound: a correctly rounded root meets ``d <= r`` up to half an ulp of ``r`` past it.
+SQUARE_MARGIN = 1e-12
 
 
 @inline
-def _scan_cell(i, px, py, pz, c, first, state, row, items, closest, touch, contact, k_nb, radius, best_d, best_j):
-    """Agent ``i``'s scan of the agents of cell ``c``: returns the updated ``(closest, touch)``."""
-    for q in range(row[c], row[c + 1]):
-        j = items[first + q]
+def _reach2(world, sensor):
+    """The squared distance beyond which a candidate is neither within contact nor within the
+    sensing radius (with SQUARE_MARGIN to spare): its root need not be taken."""
+    reach = max(2.0 * world.quad_radius, sensor.sensing_radius if sensor.num_neighbors > 0 else 0.0)
+    return reach * reach * (1.0 + SQUARE_MARGIN)
+
+
+@inline
+def _consider(i, j, px, py, pz, xj, yj, zj, closest2, touch, contact, reach2, k_nb, radius, best_d, best_j):
+    """Agent ``j`` at ``(xj, yj, zj)`` seen from agent ``i`` at ``(px, py, pz)``: the least
+    squared distance and the count of touching agents of higher index updated (returned), and
+    ``j`` kept among the k nearest within ``radius`` by (distance, index), so that every pair and
+    the cell list, which visit the agents in different orders, keep the same ones in the same
+    order. The root is taken only within ``reach2`` (:func:`_reach2`): the root of the least
+    square is the least root (a correctly rounded root is monotone), so the nearest distance is
+    the same to the bit."""
+    dx = xj - px
+    dy = yj - py
+    dz = zj - pz
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 < closest2:
+        closest2 = d2
+    if d2 <= reach2:
+        d = np.sqrt(d2)
+        if j > i and d < contact:
+            touch += 1
+        if k_nb > 0 and d <= radius:
+            keep_nearest_indexed(best_d, best_j, k_nb, d, j)
+    return closest2, touch
+
+
+@inline
+def _scan_cell(
+    i, px, py, pz, c, first, points, row, items, closest2, touch, contact, reach2, k_nb, radius, best_d, best_j
+):
+    """Agent ``i``'s scan of the agents of cell ``c``: returns the updated ``(closest2, touch)``."""
+    for q in range(first + row[c], first + row[c + 1]):
+        j = items[q]
         if j != i:
-            closest, touch = _consider(i, j, px, py, pz, state, closest, touch, contact, k_nb, radius, best_d, best_j)
-    return closest, touch
+            closest2, touch = _consider(
+                i, j, px, py, pz, points[q, 0], points[q, 1], points[q, 2], closest2, touch, contact, reach2, k_nb,
+                radius, best_d, best_j,
+            )  # fmt: skip
+    return closest2, touch
 
 
 @inline
@@ -218,20 +244,22 @@ def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid):
     best_j = nearest.neighbor_index[i]
     best_d[:] = np.inf
     best_j[:] = -1
-    closest = np.inf
+    closest2 = np.inf  # the least squared distance
     touch = 0
+    reach2 = _reach2(world, sensor)
     x0, y0, h, nx, ny = grid
     if nx == 0:
         for j in range(first, first + world.agents_per_env):
             if j != i and sensed[j]:
-                closest, touch = _consider(
-                    i, j, px, py, pz, state, closest, touch, contact, k_nb, sensor.sensing_radius, best_d, best_j
-                )
+                closest2, touch = _consider(
+                    i, j, px, py, pz, state[j, X], state[j, Y], state[j, Z], closest2, touch, contact, reach2, k_nb,
+                    sensor.sensing_radius, best_d, best_j,
+                )  # fmt: skip
     else:
         # Rings of cells at Chebyshev distance r from the agent's own: an agent in a cell not
         # yet visited after ring r is at least r h - CELL_MARGIN away (in x or in y).
         row = nearest.cell_start[first // world.agents_per_env]
-        items = nearest.cell_items
+        items, points = nearest.cell_items, nearest.cell_points
         radius = sensor.sensing_radius
         need = _search_radius(world, sensor)
         ci = min(int((px - x0) / h), nx - 1)
@@ -242,23 +270,23 @@ def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid):
             for b in range(max(cj - r, 0), min(cj + r, ny - 1) + 1):
                 if b == cj - r or b == cj + r:  # a full row of the ring
                     for a in range(max(ci - r, 0), min(ci + r, nx - 1) + 1):
-                        closest, touch = _scan_cell(
-                            i, px, py, pz, b * nx + a, first, state, row, items, closest, touch, contact, k_nb,
+                        closest2, touch = _scan_cell(
+                            i, px, py, pz, b * nx + a, first, points, row, items, closest2, touch, contact, reach2, k_nb,
                             radius, best_d, best_j,
                         )  # fmt: skip
                 else:  # its two ends
                     if ci - r >= 0:
-                        closest, touch = _scan_cell(
-                            i, px, py, pz, b * nx + ci - r, first, state, row, items, closest, touch, contact, k_nb,
+                        closest2, touch = _scan_cell(
+                            i, px, py, pz, b * nx + ci - r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
                             radius, best_d, best_j,
                         )  # fmt: skip
                     if ci + r <= nx - 1:
-                        closest, touch = _scan_cell(
-                            i, px, py, pz, b * nx + ci + r, first, state, row, items, closest, touch, contact, k_nb,
+                        closest2, touch = _scan_cell(
+                            i, px, py, pz, b * nx + ci + r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
                             radius, best_d, best_j,
                         )  # fmt: skip
             bound = r * h - CELL_MARGIN
-            if r >= last or (bound > need and closest <= bound):
+            if r >= last or (bound > need and np.sqrt(closest2) <= bound):
                 break
             r += 1
     for q in range(k_nb):
@@ -271,7 +299,7 @@ def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid):
             o[p] = _clip(state[j, X + c] - state[i, X + c], low, high, p)
             o[v] = _clip(state[j, VX + c] - state[i, VX + c], low, high, v)
         o[c0 + NEIGHBOR_PRESENT] = 1.0
-    return closest, touch
+    return np.sqrt(closest2), touch
 
 
 @inline
