@@ -26,6 +26,7 @@ kernels compile from, and an edit of any of them compiles the kernels anew.
 from __future__ import annotations
 
 import hashlib
+import os
 import types
 from pathlib import Path
 from typing import Any
@@ -115,5 +116,35 @@ def flat_entries(serial, threaded, *parts, namespace: dict, allocates: bool = Fa
 
 
 def pick(serial, threaded, agents: int):
-    """The variant for a call over ``agents`` agents."""
-    return threaded if agents >= PARALLEL_THRESHOLD else serial
+    """The variant for a call over ``agents`` agents (the first threaded one starts the threads,
+    see :func:`start_threads`)."""
+    if agents < PARALLEL_THRESHOLD:
+        return serial
+    if not _threads["started"]:
+        start_threads()
+    return threaded
+
+
+_threads = {"started": False}
+
+
+def start_threads() -> None:
+    """Start numba's threads, OpenMP's waiting passively unless ``OMP_WAIT_POLICY`` is set.
+
+    After each threaded loop, GNU OpenMP's workers spin by default, holding their core. On a
+    machine with other work on it, a loop then waits for a worker that is off its core, and
+    the spinning takes the core from the Python work between loops: with one of the two cores
+    here busy elsewhere, a threaded step took 6-7 us per agent step instead of 0.57 (3 x 1024
+    quadrotors; ``bench/throughput.py --swarm``, docs/benchmarks.md). The policy is read once,
+    when the OpenMP library loads with the threads, so it is set for that moment only: an
+    OpenMP library loaded later (torch's, say) keeps its own default.
+    """
+    _threads["started"] = True
+    if "OMP_WAIT_POLICY" in os.environ:
+        numba.get_num_threads()  # starts the threads
+        return
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        numba.get_num_threads()
+    finally:
+        del os.environ["OMP_WAIT_POLICY"]
