@@ -282,10 +282,16 @@ FEATURES = {
 
 
 def feature_stepper(num_envs, feature):
-    from formation_env.core import FormationCore
     from formation_env.scenarios import make_config
 
-    cfg = make_config("paper_obstacle", **FEATURES[feature])
+    return config_stepper(make_config("paper_obstacle", **FEATURES[feature]), num_envs)
+
+
+def config_stepper(cfg, num_envs):
+    """The batched core of ``cfg`` (``num_envs`` environments) on random actions, reset when done:
+    the stepper of the --airframes rows, and of bench/peers.py's."""
+    from formation_env.core import FormationCore
+
     core = FormationCore(cfg, num_envs)
     core.reset(seeds=list(range(num_envs)))
     rng = np.random.default_rng(0)
