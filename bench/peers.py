@@ -233,12 +233,33 @@ def other_rows(args, results):
             row = json.loads(out)
             row.update(load_before=before, load_after=load(), beside=name)
             ours.append(row)
+            compare(row, results)
             print(
                 f"  ours {kind:12s} {b:5d} x {n}: {throughput.fmt(row['agent_sim_s_per_s']):>10s} agent-sim-s/s "
-                f"(load {before:.2f}..{row['load_after']:.2f})",
+                f"(load {before:.2f}..{row['load_after']:.2f}), {row['ratio_to_peer']:.1f}x {name}",
                 flush=True,
             )
-    return {"rows": ours, "table": throughput.peers_table(results, ours)}
+    return {"rows": ours, "table": throughput.peers_table(results, first_of_each(ours))}
+
+
+def first_of_each(rows):
+    """One row per (kind, envs, agents), the first: the row measured beside the first peer it is
+    compared with (throughput.peers_table keys our rows so)."""
+    seen: dict[tuple, dict] = {}
+    for r in rows:
+        seen.setdefault((r["kind"], r["num_envs"], r["num_agents"]), r)
+    return list(seen.values())
+
+
+def compare(row, results):
+    """Our ``row`` against the figure of the peer it was measured beside (throughput.PEER_ROWS)."""
+    for fname, prefix, label in throughput.PEER_ROWS:
+        if fname == f"{row['beside']}.json":
+            with open(os.path.join(results, fname)) as f:
+                peer = next(r for r in json.load(f)["rows"] if r["config"].startswith(prefix))
+            row["peer"] = label
+            row["peer_agent_sim_s_per_s"] = peer["agent_steps_per_s"] * peer["dt"]
+            row["ratio_to_peer"] = row["agent_sim_s_per_s"] / row["peer_agent_sim_s_per_s"]
 
 
 # ----------------------------------------------------------------------------- profile
