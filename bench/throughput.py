@@ -278,6 +278,17 @@ FEATURES = {
     "crazyflie + gusts": {"airframe": "crazyflie", "wind": {"gust_amplitude": 2.0, "gust_rate": 0.1}},
     "crazyflie + all wind": {"airframe": "crazyflie", "wind": STRONG},
     "crazyflie + all wind, rotor_speed": {"airframe": "crazyflie", "wind": STRONG, "action_type": "rotor_speed"},
+    # cf_forest_randomised's vehicle ranges, still air (formation_env.randomisation)
+    "crazyflie + vehicle randomisation": {
+        "airframe": "crazyflie",
+        "randomisation": {
+            "mass": (0.9, 1.1),
+            "inertia": (0.8, 1.2),
+            "motor_tau": (0.8, 1.2),
+            "thrust": (0.9, 1.1),
+            "drag": (0.8, 1.2),
+        },
+    },  # fmt: skip
 }
 
 

@@ -11,7 +11,7 @@ from formation_env import kernels
 from formation_env.airframes import CRAZYFLIE, CRAZYFLIE_GAINS, CRAZYFLIE_LIMITS, CRAZYFLIE_QUAD, RotorParams
 from formation_env.control import SETPOINT_DIM, Gains, Limits
 from formation_env.dynamics import PHI, STATE_DIM, THETA, QuadParams
-from formation_env.kernels.records import ROTOR_SPEED, SETPOINT, Command, Rotors, Vehicle, World
+from formation_env.kernels.records import ROTOR_SPEED, SETPOINT, Command, Rotors, Vehicle, World, physics_rows
 
 
 def _world(n: int) -> World:
@@ -30,10 +30,13 @@ def fly(
     rotors: RotorParams = CRAZYFLIE,
     gains: Gains = CRAZYFLIE_GAINS,
     limits: Limits = CRAZYFLIE_LIMITS,
+    physics: NDArray | None = None,
 ) -> None:
     """Advance ``state`` (n, 12) and rotor ``speeds`` (n, 4) in place by ``substeps`` RK4 steps of
     ``dt``: ``commands`` (n, 7) setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s
-    (``mode=ROTOR_SPEED``); ``wind`` (3,) m/s, held (default: still air)."""
+    (``mode=ROTOR_SPEED``); ``wind`` (3,) m/s, held (default: still air); ``physics`` (n,
+    PHYS_ROWS) the vehicles' own physical parameters (default: ``quad`` and ``rotors``, which the
+    controller assumes in any case; see :func:`formation_env.kernels.records.physics_rows`)."""
     n = state.shape[0]
     w = np.zeros((1, 1, 3)) if wind is None else np.asarray(wind, dtype=np.float64).reshape(1, 1, 3)
     vehicle = Vehicle(quad.as_array(), gains.as_array(), limits.as_array(quad))
@@ -43,8 +46,10 @@ def fly(
         mid, half = 0.5 * (rotors.speed_max + rotors.speed_min), 0.5 * (rotors.speed_max - rotors.speed_min)
         command = Command(mode, np.full(4, half), np.full(4, mid))
         cmd = np.ascontiguousarray((cmd - mid) / half)
+    params = rotors.as_array()
+    phys = physics_rows(quad.as_array(), params, n) if physics is None else np.ascontiguousarray(physics, dtype=float)
     kernels.advance_rotors(
-        state, Rotors(rotors.as_array(), speeds, w), cmd, command, np.ones(n, dtype=np.bool_), _world(n), vehicle,
+        state, Rotors(params, speeds, w, phys), cmd, command, np.ones(n, dtype=np.bool_), _world(n), vehicle,
         float(dt), int(substeps),
     )  # fmt: skip
 

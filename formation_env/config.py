@@ -33,6 +33,7 @@ from formation_env.formation import (
 )
 from formation_env.guidance import RESIDUAL_BASES, RESIDUAL_GATES
 from formation_env.observations import ObservationLayout
+from formation_env.randomisation import VehicleRandomisation, check_randomisation
 from formation_env.rewards import RewardWeights
 from formation_env.sensing import SensingNoise
 from formation_env.validation import ConfigError, ConfigTypeError
@@ -95,6 +96,9 @@ class FormationConfig:
     airframe: str = "paper"
     rotors: RotorParams = field(default_factory=RotorParams)
     wind: WindParams = field(default_factory=WindParams)  # off by default; needs a rotor-level airframe
+    # Per-episode factors of the vehicle's mass, inertia, motor time constant, thrust, drag and of
+    # the wind's level (formation_env.randomisation); off by default; needs a rotor-level airframe.
+    randomisation: VehicleRandomisation = field(default_factory=VehicleRandomisation)
 
     @property
     def rotor_level(self) -> bool:
@@ -201,6 +205,7 @@ _NESTED = (
     ("sensing", SensingNoise),
     ("rotors", RotorParams),
     ("wind", WindParams),
+    ("randomisation", VehicleRandomisation),
 )
 
 
@@ -359,9 +364,19 @@ def _check_consistency(c: FormationConfig) -> None:
             )
     if not callable(c.obstacles):
         _check_static_obstacles(c, start, destination_slots(c))
+    check_randomisation(c.randomisation, c.rotor_level, c.wind.mean, c.wind.w20, c.wind.gust_amplitude)
     if c.rotor_level:
-        r = c.rotors
-        V.check_rotor_step(r.motor_tau, r.speed_loop_tau, max(r.drag_xy, r.drag_z) / c.quad.mass, c.sim_dt)
+        r, dr = c.rotors, c.randomisation
+        # The fastest vehicle of the ranges (a faster motor speeds up the cascade's rotor-speed loop too).
+        tau = dr.motor_tau[0]
+        V.check_rotor_step(
+            r.motor_tau * tau,
+            r.speed_loop_tau * tau,
+            max(r.drag_xy, r.drag_z) * dr.drag[1] / (c.quad.mass * dr.mass[0]),
+            c.sim_dt,
+        )
+        if dr.active:
+            _check_randomised_vehicle(c)
     V.check_dynamics(
         c.quad.mass,
         (c.quad.ixx, c.quad.iyy, c.quad.izz),
@@ -371,6 +386,49 @@ def _check_consistency(c: FormationConfig) -> None:
         c.limits.max_torque_z,
         c.sim_dt,
     )
+
+
+def _check_randomised_vehicle(c: FormationConfig) -> None:
+    """Every vehicle of the randomisation ranges can hover, its PD loops (nominal gains on the
+    drawn inertia and thrust) are stable under RK4 at sim_dt, and every wind level is valid."""
+    dr, r, q = c.randomisation, c.rotors, c.quad
+    ratio = 4 * r.thrust(r.speed_max) * dr.thrust[0] / (q.mass * dr.mass[1] * q.g)
+    if ratio <= 1.0:
+        raise ConfigError(
+            f"randomisation thrust={dr.thrust} with mass={dr.mass}: the weakest vehicle's thrust-to-weight is "
+            f"{ratio:.3g} (nominal {4 * r.thrust(r.speed_max) / q.hover_thrust:.3g}); valid: ranges with "
+            "thrust[0] / mass[1] times the nominal thrust-to-weight above 1 (every vehicle can hover)"
+        )
+    # A torque asked of the nominal vehicle turns the drawn one thrust / inertia times as fast.
+    k = dr.inertia[0] / dr.thrust[1]
+    try:
+        V.check_dynamics(
+            q.mass * dr.mass[0],
+            (q.ixx * k, q.iyy * k, q.izz * k),
+            q.g,
+            dataclasses.asdict(c.gains),
+            c.limits.max_torque_xy,
+            c.limits.max_torque_z,
+            c.sim_dt,
+        )
+    except ConfigError as e:
+        raise ConfigError(
+            f"randomisation inertia={dr.inertia}, thrust={dr.thrust}: the fastest vehicle of the ranges fails: {e}"
+        ) from None
+    if dr.wind_on:
+        w, hi_mean, hi_turb = c.wind, dr.wind_mean[1], dr.wind_turbulence[1]
+        try:
+            dataclasses.replace(
+                w,
+                mean=(hi_mean * w.mean[0], hi_mean * w.mean[1], hi_mean * w.mean[2]),
+                w20=hi_turb * w.w20,
+                gust_amplitude=hi_turb * w.gust_amplitude,
+            )
+        except ConfigError as e:
+            raise ConfigError(
+                f"randomisation wind_mean={dr.wind_mean}, wind_turbulence={dr.wind_turbulence}: the strongest "
+                f"wind of the ranges is invalid: {e}"
+            ) from None
 
 
 def _closest_pair(xy: NDArray) -> NDArray:

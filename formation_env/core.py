@@ -398,11 +398,16 @@ class FormationCore:
             events,
         )
 
-    def randomisation(self, env: int) -> dict[str, dict[str, float]]:
-        """What environment ``env``'s episode drew of the configured ranges: ``{"sensing": levels}``
-        (:meth:`formation_env.sensing.Sensing.levels`) when the sensing model is noisy, else ``{}``."""
+    def randomisation(self, env: int) -> dict[str, dict[str, Any]]:
+        """What environment ``env``'s episode drew of the configured ranges: ``"sensing"``, the noise
+        levels (:meth:`formation_env.sensing.Sensing.levels`) when the sensing model is noisy;
+        ``"vehicle"`` (per quadrotor) and ``"wind"`` with vehicle randomisation
+        (:meth:`formation_env.rotorcore.RotorLevel.drawn`); ``{}`` when nothing is drawn."""
         s = self._sensing
-        return {"sensing": s.levels(env)} if s is not None and s.noise.noisy else {}
+        out: dict[str, dict[str, Any]] = {"sensing": s.levels(env)} if s is not None and s.noise.noisy else {}
+        if self.rotor_level is not None and self.config.randomisation.active:
+            out.update(self.rotor_level.drawn(env))
+        return out
 
     # ----------------------------------------------------------------- metrics
     def episode_metrics(self, env: int) -> dict[str, float]:

@@ -163,7 +163,9 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     length), for every agent in the final step. ``info["episode"]`` is not used: it belongs to
     Gymnasium's and SB3's episode-statistics wrappers. With a noisy sensing model
     (``sensing=``, docs/sensing.md), ``formation_randomisation`` holds the episode's noise levels,
-    in the reset's infos and beside ``formation_episode`` at the end.
+    in the reset's infos and beside ``formation_episode`` at the end; with vehicle randomisation
+    (``randomisation=``, docs/physics.md) also the drawn vehicles (``"vehicle"``, one entry per
+    quadrotor) and wind level (``"wind"``).
 
     ``reset()`` returns infos with the same keys as a step's (all but ``formation_episode``), with
     a fresh episode's values: every reward term 0, no event (all flags False), ``active`` True,

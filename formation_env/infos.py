@@ -4,7 +4,8 @@ The env's own episode metrics go under :data:`EPISODE_KEY` (``"formation_episode
 entry point. ``info["episode"]`` is left to Gymnasium's ``RecordEpisodeStatistics`` and
 SB3's ``Monitor`` / ``VecMonitor``, which write ``r``, ``l`` and ``t`` there.
 
-What an episode drew of the configured ranges (the sensing model's noise levels,
+What an episode drew of the configured ranges (the sensing model's noise levels, the vehicles'
+and the wind's factors,
 :meth:`formation_env.core.FormationCore.randomisation`) goes under :data:`RANDOMISATION_KEY`
 (``"formation_randomisation"``), in the reset's infos and with the episode's metrics at its end,
 when there is something drawn (the key is absent otherwise).

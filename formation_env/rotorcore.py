@@ -1,5 +1,7 @@
 """What a batched core keeps for a rotor-level airframe: the rotor speeds beside the 12-d state,
-and each environment's wind (:mod:`formation_env.wind`), with the compiled step that advances them.
+each environment's wind (:mod:`formation_env.wind`) and each quadrotor's physical parameters (the
+nominal ones, or the episode's draws of :mod:`formation_env.randomisation`), with the compiled
+step that advances them.
 
 :class:`formation_env.core.FormationCore` holds one :class:`RotorLevel` when its config's
 airframe is rotor level (``config.rotor_level``), and none for the paper's airframe, whose step
@@ -8,6 +10,7 @@ is left exactly as it was.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -15,9 +18,36 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.airframes import ROTORS
-from formation_env.kernels.records import Command, Rotors, Vehicle, World
+from formation_env.kernels.records import (
+    PHYS_DRAG_XY,
+    PHYS_DRAG_Z,
+    PHYS_IXX,
+    PHYS_IYY,
+    PHYS_IZZ,
+    PHYS_MASS,
+    PHYS_TAU,
+    PHYS_THRUST_LIN,
+    PHYS_THRUST_QUAD,
+    Command,
+    Rotors,
+    Vehicle,
+    World,
+    physics_rows,
+)
 from formation_env.kernels.wind import wind_step
-from formation_env.wind import GUST_ROWS, STATE_ROWS, model_coefficients, stationary_start
+from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, draw_factors
+from formation_env.wind import GUST_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
+
+
+def scaled_wind(wind: WindParams, mean_factor: float, turbulence_factor: float) -> WindParams:
+    """``wind`` at a level: its mean times ``mean_factor``, its turbulence intensity (``w20``) and
+    gust amplitude times ``turbulence_factor`` (validated as any WindParams)."""
+    return dataclasses.replace(
+        wind,
+        mean=(mean_factor * wind.mean[0], mean_factor * wind.mean[1], mean_factor * wind.mean[2]),
+        w20=turbulence_factor * wind.w20,
+        gust_amplitude=turbulence_factor * wind.gust_amplitude,
+    )
 
 
 class RotorLevel:
@@ -25,14 +55,21 @@ class RotorLevel:
 
     def __init__(self, config: Any, num_envs: int, num_agents: int):
         c = self.config = config
-        b = num_envs
+        b, n = num_envs, num_agents
         self.params = c.rotors.as_array()
         self.hover_speed = c.rotors.hover_speed(c.quad)
-        self.speeds = np.full((b, num_agents, ROTORS), self.hover_speed)
+        self.speeds = np.full((b, n, ROTORS), self.hover_speed)
+        # Each quadrotor's physical parameters (B N, PHYS_ROWS) and the factors drawn for them
+        # (VEHICLE_FACTORS, B, N); each environment's wind factors (WIND_FACTORS, B).
+        self.ranges = c.randomisation
+        self._quad = c.quad.as_array()
+        self.physics = physics_rows(self._quad, self.params, b * n)
+        self.vehicle_factors = np.ones((len(VEHICLE_FACTORS), b, n))
+        self.wind_factors = np.ones((len(WIND_FACTORS), b))
         self.wind_on = c.wind.enabled
         if self.wind_on:
-            self._coef = model_coefficients(c.wind, c.altitude, c.sim_dt)
-            self._mean = np.array(c.wind.mean, dtype=np.float64)
+            self._coef = np.tile(model_coefficients(c.wind, c.altitude, c.sim_dt), (b, 1))
+            self._mean = np.tile(np.array(c.wind.mean, dtype=np.float64), (b, 1))
             self._state = np.zeros((b, STATE_ROWS))
             self._gust = np.zeros((b, GUST_ROWS))
             self._gust[:, 0] = np.inf
@@ -44,14 +81,27 @@ class RotorLevel:
 
     def reset_env(self, e: int, rng: np.random.Generator) -> None:
         """Environment ``e`` starts an episode: its wind drawn from its generator ``rng`` (a key for
-        the compiled draws, the turbulence's stationary start, no gust), its rotors at hover."""
+        the compiled draws, with randomisation its level, the turbulence's stationary start, no
+        gust), with randomisation its quadrotors' factors; its rotors at the nominal hover speed.
+        Nothing is drawn for what is not randomised."""
+        c, r = self.config, self.ranges
         self.speeds[e] = self.hover_speed
         if self.wind_on:
             self._key[e] = rng.integers(0, 2**64 - 1, dtype=np.uint64, endpoint=True)
             self._counter[e] = 0
-            self._state[e] = stationary_start(self.config.wind, self.config.altitude, rng)
+            wind = c.wind
+            if r.wind_on:
+                self.wind_factors[:, e] = draw_factors(r, WIND_FACTORS, 1, rng)[:, 0]
+                wind = scaled_wind(wind, *self.wind_factors[:, e])
+                self._coef[e] = model_coefficients(wind, c.altitude, c.sim_dt)
+                self._mean[e] = wind.mean
+            self._state[e] = stationary_start(wind, c.altitude, rng)
             self._gust[e] = (np.inf, 0.0, 0.0)
             self.wind[e] = 0.0
+        if r.vehicle_on:
+            n = self.speeds.shape[1]
+            f = self.vehicle_factors[:, e] = draw_factors(r, VEHICLE_FACTORS, n, rng)
+            self.physics[e * n : (e + 1) * n] = physics_rows(self._quad, self.params, n, f)
 
     def advance(
         self,
@@ -70,7 +120,7 @@ class RotorLevel:
         if self.wind_on:
             wind_step(self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind)
         b, n = self.speeds.shape[:2]
-        rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), self.wind)
+        rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), self.wind, self.physics)
         return kernels.advance_rotors(
             state, rotors, actions, command, alive, world, vehicle, c.sim_dt, c.substeps, min_clearance, min_z
         )
@@ -79,3 +129,36 @@ class RotorLevel:
         """(B, 3) m/s: each environment's wind at the end of the last agent step (zero: still air)."""
         w = self.wind[:, -1, :]
         return np.broadcast_to(w, (self.speeds.shape[0], 3)).copy()
+
+    def drawn(self, e: int) -> dict[str, dict[str, Any]]:
+        """What environment ``e``'s episode drew (the parts that are randomised): ``"vehicle"``,
+        per quadrotor (tuples, entry ``i`` for ``quad_i``), each factor (``<name>_scale``) and the
+        values it made (``mass`` kg, ``ixx``, ``iyy``, ``izz`` kg m^2, ``motor_tau`` s,
+        ``thrust_lin``, ``thrust_quad``, ``drag_xy``, ``drag_z``); ``"wind"``, the two factors
+        (``<name>_scale``) and the wind they made (``mean`` (3,) m/s, ``w20`` m/s,
+        ``gust_amplitude`` m/s)."""
+        r = self.ranges
+        out: dict[str, dict[str, Any]] = {}
+        if r.vehicle_on:
+            n = self.speeds.shape[1]
+            rows = self.physics[e * n : (e + 1) * n]
+            part: dict[str, Any] = {
+                f"{k}_scale": tuple(self.vehicle_factors[j, e].tolist()) for j, k in enumerate(VEHICLE_FACTORS)
+            }
+            for key, row in (
+                ("mass", PHYS_MASS), ("ixx", PHYS_IXX), ("iyy", PHYS_IYY), ("izz", PHYS_IZZ), ("motor_tau", PHYS_TAU),
+                ("thrust_lin", PHYS_THRUST_LIN), ("thrust_quad", PHYS_THRUST_QUAD), ("drag_xy", PHYS_DRAG_XY),
+                ("drag_z", PHYS_DRAG_Z),
+            ):  # fmt: skip
+                part[key] = tuple(rows[:, row].tolist())
+            out["vehicle"] = part
+        if r.wind_on and self.wind_on:
+            wind = scaled_wind(self.config.wind, *self.wind_factors[:, e])
+            out["wind"] = {
+                "wind_mean_scale": float(self.wind_factors[0, e]),
+                "wind_turbulence_scale": float(self.wind_factors[1, e]),
+                "mean": wind.mean,
+                "w20": wind.w20,
+                "gust_amplitude": wind.gust_amplitude,
+            }
+        return out

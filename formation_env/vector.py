@@ -25,7 +25,8 @@ where no episode ends.
 With a noisy sensing model (docs/sensing.md), ``info["formation_randomisation"]`` holds the
 episode's noise levels: in the single env's reset infos and at its end; in the vector env with
 the finished episodes' metrics (``{"sensing": {quantity: array}}``, mask
-``info["_formation_randomisation"]``).
+``info["_formation_randomisation"]``); with vehicle randomisation (docs/physics.md) also
+``"vehicle"`` (per quadrotor: (num_envs, N) arrays in the vector env) and ``"wind"``.
 """
 
 from __future__ import annotations
@@ -222,8 +223,9 @@ class FormationVectorEnv(VectorEnv):
             infos["_" + EPISODE_KEY] = done.copy()
             drawn = [self.core.randomisation(int(e)) for e in idx]
             if drawn[0]:  # the finished episodes' levels, one array per quantity and kind
-                infos[RANDOMISATION_KEY] = {
-                    part: {k: np.zeros(self.num_envs) for k in drawn[0][part]} for part in drawn[0]
+                infos[RANDOMISATION_KEY] = {  # per-quadrotor values: (num_envs, N) arrays
+                    part: {k: np.zeros((self.num_envs,) + np.shape(v)) for k, v in drawn[0][part].items()}
+                    for part in drawn[0]
                 }
                 for e, d in zip(idx, drawn):
                     for part, values in d.items():

@@ -24,7 +24,10 @@ separate compiled loop (the paper's loop above is left as it was, so its code an
 unchanged): the state grows by the four rotor speeds, the command becomes rotor speed commands
 (through the inverse mixer for ``u1..u4`` and the PD cascade's output), first-order motor
 dynamics, the mixer, eqs. 1-6 (the same :func:`formation_env.dynamics.accelerations`) and the
-linear body drag against the environment's wind, all in the same RK4 step.
+linear body drag against the environment's wind, all in the same RK4 step. The controller's part
+(the PD cascade, the inverse mixer, the rotor-speed loop) reads the nominal airframe; the motors,
+the mixer, eqs. 1-6 and the drag read each agent's own physical parameters (``Rotors.physics``,
+the nominal ones or the episode's draws of :mod:`formation_env.randomisation`).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from formation_env.control import SETPOINT_DIM, pd_law
 from formation_env.dynamics import STATE_DIM, accelerations, sincos
 from formation_env.kernels.compiling import flat_entries, inline, pick, serial_and_threaded
 from formation_env.kernels.records import (
+    PHYS_ROWS,
     POSITION,
     RAW,
     ROTOR_SPEED,
@@ -301,9 +305,11 @@ def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_cl
 
 # ------------------------------------------------------------------ rotor-level airframes
 @inline
-def _rhs_rotor(s, closed, c, K, L, P, R, wind):
+def _rhs_rotor(s, closed, c, K, L, P, R, wind, Q):
     """Derivative of the 16-d rotor state ``(12 state, 4 rotor speeds)``; ``c[:4]`` rotor speed
-    commands held (open loop) or ``c`` the setpoint flown by the PD cascade (``closed``)."""
+    commands held (open loop) or ``c`` the setpoint flown by the PD cascade (``closed``). The
+    controller reads the nominal ``P`` (QuadParams) and ``R`` (RotorParams); the rotors, the rigid
+    body and the drag are integrated with the agent's own physical parameters ``Q`` (rows PHYS_*)."""
     if closed:
         u1, u2, u3, u4 = _pd(
             s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
@@ -317,13 +323,13 @@ def _rhs_rotor(s, closed, c, K, L, P, R, wind):
         c4 = np.minimum(np.maximum(s[15] + R[9] * (d4 - s[15]), R[5]), R[6])
     else:
         c1, c2, c3, c4 = c[0], c[1], c[2], c[3]
-    inv_tau = 1.0 / R[4]
-    u1, u2, u3, u4 = _mix(s[12], s[13], s[14], s[15], R[0], R[1], R[2], R[3])
-    a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, P[0], P[1], P[2], P[3], P[4])
+    inv_tau = 1.0 / Q[7]
+    u1, u2, u3, u4 = _mix(s[12], s[13], s[14], s[15], R[0], Q[4], Q[5], Q[6])
+    a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, Q[0], Q[1], Q[2], Q[3], P[4])
     sphi, cphi = sincos(s[6])
     sth, cth = sincos(s[7])
     spsi, cpsi = sincos(s[8])
-    d = _drag(s[3], s[4], s[5], wind[0], wind[1], wind[2], sphi, cphi, sth, cth, spsi, cpsi, R[7], R[8], P[0])
+    d = _drag(s[3], s[4], s[5], wind[0], wind[1], wind[2], sphi, cphi, sth, cth, spsi, cpsi, Q[8], Q[9], Q[0])
     return (
         s[3], s[4], s[5], a[0] + d[0], a[1] + d[1], a[2] + d[2], s[9], s[10], s[11], a[3], a[4], a[5],
         (c1 - s[12]) * inv_tau, (c2 - s[13]) * inv_tau, (c3 - s[14]) * inv_tau, (c4 - s[15]) * inv_tau,
@@ -366,16 +372,18 @@ def _comb16(s, k1, k2, k3, k4, w):
 
 
 @inline
-def _rk4_rotor(s, closed, c, K, L, P, R, wind, h):
-    k1 = _rhs_rotor(s, closed, c, K, L, P, R, wind)
-    k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), closed, c, K, L, P, R, wind)
-    k3 = _rhs_rotor(_axpy16(s, k2, 0.5 * h), closed, c, K, L, P, R, wind)
-    k4 = _rhs_rotor(_axpy16(s, k3, h), closed, c, K, L, P, R, wind)
+def _rk4_rotor(s, closed, c, K, L, P, R, wind, Q, h):
+    k1 = _rhs_rotor(s, closed, c, K, L, P, R, wind, Q)
+    k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), closed, c, K, L, P, R, wind, Q)
+    k3 = _rhs_rotor(_axpy16(s, k2, 0.5 * h), closed, c, K, L, P, R, wind, Q)
+    k4 = _rhs_rotor(_axpy16(s, k3, h), closed, c, K, L, P, R, wind, Q)
     return _comb16(s, k1, k2, k3, k4, h / 6.0)
 
 
-# Work array rows of the rotor loop: the 16 state variables, the 7 command entries, the 3 wind components.
-_ROWS_ROTOR = _NR + SETPOINT_DIM + 3
+# Work array rows of the rotor loop: the 16 state variables, the 7 command entries, the 3 wind
+# components, the PHYS_ROWS physical parameters (from row _PHYS).
+_PHYS = _NR + SETPOINT_DIM + 3
+_ROWS_ROTOR = _PHYS + PHYS_ROWS
 
 
 @inline
@@ -388,7 +396,11 @@ def _rk4_rotor_lane(W, i, closed, K, L, P, R, h):
     )  # fmt: skip
     c = (W[16 * B + i], W[17 * B + i], W[18 * B + i], W[19 * B + i], W[20 * B + i], W[21 * B + i], W[22 * B + i])
     wind = (W[23 * B + i], W[24 * B + i], W[25 * B + i])
-    s = _rk4_rotor(s, closed, c, K, L, P, R, wind, h)
+    Q = (
+        W[26 * B + i], W[27 * B + i], W[28 * B + i], W[29 * B + i], W[30 * B + i], W[31 * B + i], W[32 * B + i],
+        W[33 * B + i], W[34 * B + i], W[35 * B + i],
+    )  # fmt: skip
+    s = _rk4_rotor(s, closed, c, K, L, P, R, wind, Q, h)
     # Written out: a loop over the 16 entries of the tuple is not unrolled, and a loop left inside
     # would keep the compiler from vectorising the loop over the agents.
     W[i] = s[0]
@@ -441,10 +453,11 @@ def _rotor_command(actions, i, mode, scale, offset, state, R):
 
 
 def _advance_rotors(
-    state, speeds, wind, actions, command, live, world, vehicle, rotor, dt, substeps, min_clearance, min_z
+    state, speeds, wind, physics, actions, command, live, world, vehicle, rotor, dt, substeps, min_clearance, min_z
 ):
     """:func:`_advance` for a rotor-level airframe: ``speeds`` (n, 4) rad/s advanced beside
-    ``state``; ``wind`` (Bw, Sw, 3) m/s; ``rotor`` RotorParams.as_array."""
+    ``state``; ``wind`` (Bw, Sw, 3) m/s; ``physics`` (n, PHYS_ROWS) each agent's physical
+    parameters; ``rotor`` RotorParams.as_array (the controller's)."""
     min_clearance[:] = np.inf
     min_z[:] = np.inf
     n = live.shape[0]
@@ -472,6 +485,8 @@ def _advance_rotors(
                 W[j * B + k] = state[i, j]
             for j in range(4):
                 W[(12 + j) * B + k] = speeds[i, j]
+            for j in range(PHYS_ROWS):
+                W[(_PHYS + j) * B + k] = physics[i, j]
             c = _rotor_command(actions, i, mode, scale, offset, state, Rt)
             for j in range(7):
                 W[(16 + j) * B + k] = c[j]
@@ -510,6 +525,7 @@ _advance_rotors_serial_entry, _advance_rotors_threaded_entry = flat_entries(
     "state",
     "rotors_speeds",
     "rotors_wind",
+    "rotors_physics",
     "actions",
     Command,
     "live",
@@ -538,6 +554,7 @@ def advance_rotors(
         state,
         rotors.speeds,
         rotors.wind,
+        rotors.physics,
         actions,
         *command,
         live,

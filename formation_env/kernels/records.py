@@ -33,6 +33,21 @@ ROTOR_DRAG_Z = 8  # N s/m
 ROTOR_LEAD = 9  # motor_tau / speed_loop_tau, the cascade's rotor-speed loop gain
 ROTOR_ROWS = 10
 
+# ------------------------------- rows of Rotors.physics: each agent's physical parameters (n, PHYS_ROWS)
+# The values the rigid body, the rotors and the drag are integrated with (the nominal ones, or the
+# episode's draws of formation_env.randomisation); the controller reads Vehicle and Rotors.params.
+PHYS_MASS = 0  # kg
+PHYS_IXX = 1  # kg m^2
+PHYS_IYY = 2
+PHYS_IZZ = 3
+PHYS_THRUST_LIN = 4  # N/(rad/s)
+PHYS_THRUST_QUAD = 5  # N/(rad/s)^2
+PHYS_TORQUE_RATIO = 6  # m
+PHYS_TAU = 7  # s
+PHYS_DRAG_XY = 8  # N s/m
+PHYS_DRAG_Z = 9  # N s/m
+PHYS_ROWS = 10
+
 # ------------------------------------------------------------- end-flag bits
 FLAG_OBSTACLE = 1  # hit an obstacle
 FLAG_AGENT = 2  # touched another quadrotor
@@ -72,8 +87,10 @@ Vehicle = namedtuple("Vehicle", "params gains limits")
 """The airframe and its controller: ``params`` QuadParams.as_array (5,), ``gains`` Gains.as_array
 (12,), ``limits`` Limits.as_array (5,)."""
 
-Rotors = namedtuple("Rotors", "params speeds wind")
-"""A rotor-level airframe's part of the step: ``params`` RotorParams.as_array (ROTOR_ROWS,);
+Rotors = namedtuple("Rotors", "params speeds wind physics")
+"""A rotor-level airframe's part of the step: ``params`` RotorParams.as_array (ROTOR_ROWS,), what
+the controller (the PD cascade's rotor-speed loop, the inverse mixer) assumes; ``physics`` (n,
+PHYS_ROWS) each agent's physical parameters (rows PHYS_*), what the integrator flies;
 ``speeds`` (n, 4) the rotor speeds (rad/s), advanced in place beside the state; ``wind`` (Bw, Sw, 3)
 the wind velocity (m/s, earth frame) per environment and physics substep of the call, ``Bw`` 1 (the
 same for all) or the number of environments, ``Sw`` 1 (held over the call) or the substeps."""
@@ -142,3 +159,29 @@ def nearest_scratch(
         np.zeros((envs, max(CELLS_PER_AGENT * per_env, 16) + 1 if cells else 1), dtype=np.int64),
         np.zeros(n if cells else 0, dtype=np.int64),
     )
+
+
+def physics_rows(quad: np.ndarray, rotor: np.ndarray, n: int, factors: np.ndarray | None = None) -> np.ndarray:
+    """Rotors.physics (n, PHYS_ROWS) for ``n`` agents of the airframe ``quad`` (QuadParams.as_array)
+    and ``rotor`` (RotorParams.as_array): the nominal values, or with ``factors`` (5, n) (the rows
+    of formation_env.randomisation.VEHICLE_FACTORS: mass, inertia, motor_tau, thrust, drag) each
+    agent's nominal value times its factor."""
+    out = np.empty((n, PHYS_ROWS))
+    out[:, PHYS_MASS] = quad[0]
+    out[:, PHYS_IXX : PHYS_IZZ + 1] = quad[1:4]
+    out[:, PHYS_THRUST_LIN] = rotor[ROTOR_THRUST_LIN]
+    out[:, PHYS_THRUST_QUAD] = rotor[ROTOR_THRUST_QUAD]
+    out[:, PHYS_TORQUE_RATIO] = rotor[ROTOR_TORQUE_RATIO]
+    out[:, PHYS_TAU] = rotor[ROTOR_TAU]
+    out[:, PHYS_DRAG_XY] = rotor[ROTOR_DRAG_XY]
+    out[:, PHYS_DRAG_Z] = rotor[ROTOR_DRAG_Z]
+    if factors is not None:
+        mass, inertia, tau, thrust, drag = factors
+        out[:, PHYS_MASS] *= mass
+        out[:, PHYS_IXX : PHYS_IZZ + 1] *= inertia[:, None]
+        out[:, PHYS_TAU] *= tau
+        out[:, PHYS_THRUST_LIN] *= thrust
+        out[:, PHYS_THRUST_QUAD] *= thrust
+        out[:, PHYS_DRAG_XY] *= drag
+        out[:, PHYS_DRAG_Z] *= drag
+    return out

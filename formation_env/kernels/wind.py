@@ -42,16 +42,18 @@ def _second_order(x1, x2, c, base, n1, n2):
     return y1, y2
 
 
-def _wind_step(mean, coef, state, gust, key, counter, h, out):
+def _wind_step(means, coefs, state, gust, key, counter, h, out):
     """Advance every environment's wind by ``out.shape[1]`` physics steps of ``h`` s, writing the
     wind velocity (m/s, earth frame) after each into ``out`` (B, S, 3); in place on ``state`` (B, 5),
-    ``gust`` (B, 4) and ``counter`` (B,)."""
+    ``gust`` (B, 4) and ``counter`` (B,). ``means`` (B, 3) and ``coefs`` (B, C_ROWS): each
+    environment's mean wind and model coefficients (its own level, formation_env.randomisation)."""
     b, steps = out.shape[0], out.shape[1]
-    cu, su = coef[C_U_A], coef[C_U_S]
-    ex, ey = coef[C_DIR], coef[C_DIR + 1]
-    p_gust, amp, rate = coef[C_GUST_P], coef[C_GUST_AMP], coef[C_GUST_RATE]
     two_pi = 2.0 * math.pi
     for e in prange(b):
+        mean, coef = means[e], coefs[e]
+        cu, su = coef[C_U_A], coef[C_U_S]
+        ex, ey = coef[C_DIR], coef[C_DIR + 1]
+        p_gust, amp, rate = coef[C_GUST_P], coef[C_GUST_AMP], coef[C_GUST_RATE]
         u, v1, v2, w1, w2 = state[e, 0], state[e, 1], state[e, 2], state[e, 3], state[e, 4]
         tg, gx, gy = gust[e, 0], gust[e, 1], gust[e, 2]
         k = key[e]
@@ -100,7 +102,13 @@ _wind_serial, _wind_threaded = serial_and_threaded(_wind_step, allocates=True)  
 
 
 def wind_step(mean, coef, state, gust, key, counter, h, out):
-    """:func:`_wind_step` through the serial or the threaded loop (by the number of environments)."""
-    f = _wind_threaded if out.shape[0] >= 64 else _wind_serial
+    """:func:`_wind_step` through the serial or the threaded loop (by the number of environments);
+    ``mean`` (3,) and ``coef`` (C_ROWS,) for every environment alike, or (B, 3) and (B, C_ROWS)."""
+    b = out.shape[0]
+    if mean.ndim == 1:
+        mean = np.tile(np.asarray(mean, dtype=np.float64), (b, 1))
+    if coef.ndim == 1:
+        coef = np.tile(np.asarray(coef, dtype=np.float64), (b, 1))
+    f = _wind_threaded if b >= 64 else _wind_serial
     f(mean, coef, state, gust, key, counter, float(h), out)
     return out
