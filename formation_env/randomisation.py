@@ -90,14 +90,23 @@ class VehicleRandomisation:
         return dataclasses.asdict(self)
 
 
-def draw_factors(ranges: VehicleRandomisation, names: tuple[str, ...], count: int, rng: np.random.Generator):
-    """Factors (len(names), count) for ``count`` draws of each range in ``names``, in that order:
-    uniform within the range from ``rng``, or the range's single point without a draw."""
-    out = np.empty((len(names), count))
-    for k, name in enumerate(names):
-        lo, hi = getattr(ranges, name)
-        out[k] = rng.uniform(lo, hi, size=count) if lo < hi else lo
-    return out
+class FactorDraw:
+    """Draws of the ranges ``names`` of ``ranges`` (see :meth:`draw`), set up once per core."""
+
+    def __init__(self, ranges: VehicleRandomisation, names: tuple[str, ...]):
+        lo_hi = np.array([getattr(ranges, name) for name in names], dtype=np.float64).reshape(len(names), 2)
+        self.low, self.span = lo_hi[:, 0].copy(), lo_hi[:, 1] - lo_hi[:, 0]
+        self.drawn = np.flatnonzero(lo_hi[:, 0] < lo_hi[:, 1])
+
+    def draw(self, count: int, rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
+        """Factors into ``out`` (len(names), count): for each range in turn, ``count`` uniform draws
+        within it from ``rng`` (``low + (high - low) u``, as ``rng.uniform(low, high, count)``
+        draws them), or the range's single point without a draw."""
+        out[:] = self.low[:, None]
+        if len(self.drawn):
+            d = self.drawn
+            out[d] = self.low[d, None] + self.span[d, None] * rng.random((len(d), count))
+        return out
 
 
 def check_randomisation(

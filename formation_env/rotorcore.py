@@ -35,7 +35,7 @@ from formation_env.kernels.records import (
     physics_rows,
 )
 from formation_env.kernels.wind import wind_step
-from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, draw_factors
+from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw
 from formation_env.wind import GUST_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
 
 
@@ -66,6 +66,12 @@ class RotorLevel:
         self.physics = physics_rows(self._quad, self.params, b * n)
         self.vehicle_factors = np.ones((len(VEHICLE_FACTORS), b, n))
         self.wind_factors = np.ones((len(WIND_FACTORS), b))
+        self._vehicle_draw = FactorDraw(self.ranges, VEHICLE_FACTORS)
+        self._wind_draw = FactorDraw(self.ranges, WIND_FACTORS)
+        # Which factor scales each physical row (the last: none), for an environment's rows at once.
+        self._nominal_rows = physics_rows(self._quad, self.params, 1)[0]
+        self._factor_of_row = np.array([0, 1, 1, 1, 3, 3, 5, 2, 4, 4])
+        self._factors = np.ones((len(VEHICLE_FACTORS) + 1, n))
         self.wind_on = c.wind.enabled
         if self.wind_on:
             self._coef = np.tile(model_coefficients(c.wind, c.altitude, c.sim_dt), (b, 1))
@@ -91,7 +97,7 @@ class RotorLevel:
             self._counter[e] = 0
             wind = c.wind
             if r.wind_on:
-                self.wind_factors[:, e] = draw_factors(r, WIND_FACTORS, 1, rng)[:, 0]
+                self.wind_factors[:, e] = self._wind_draw.draw(1, rng, np.empty((len(WIND_FACTORS), 1)))[:, 0]
                 wind = scaled_wind(wind, *self.wind_factors[:, e])
                 self._coef[e] = model_coefficients(wind, c.altitude, c.sim_dt)
                 self._mean[e] = wind.mean
@@ -100,8 +106,11 @@ class RotorLevel:
             self.wind[e] = 0.0
         if r.vehicle_on:
             n = self.speeds.shape[1]
-            f = self.vehicle_factors[:, e] = draw_factors(r, VEHICLE_FACTORS, n, rng)
-            self.physics[e * n : (e + 1) * n] = physics_rows(self._quad, self.params, n, f)
+            f = self._factors
+            self._vehicle_draw.draw(n, rng, f[:-1])
+            self.vehicle_factors[:, e] = f[:-1]
+            # nominal times factor, row by row (physics_rows' values, in one product)
+            self.physics[e * n : (e + 1) * n] = self._nominal_rows * f[self._factor_of_row].T
 
     def advance(
         self,
