@@ -42,7 +42,7 @@ import numpy as np
 
 from formation_env import validation as V
 
-# The per-quadrotor factors, in this order everywhere (the rows of VehicleDraw.scale).
+# The per-quadrotor factors, in this order everywhere (the rows of RotorLevel.vehicle_factors).
 VEHICLE_FACTORS = ("mass", "inertia", "motor_tau", "thrust", "drag")
 # The per-environment factors of the wind.
 WIND_FACTORS = ("wind_mean", "wind_turbulence")

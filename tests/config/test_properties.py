@@ -18,6 +18,7 @@ from hypothesis.extra import numpy as hnp
 
 import formation_env
 import formation_env.airframes
+import formation_env.randomisation
 import formation_env.wind
 from formation_env import ActionError, ActionTypeError, ConfigError, SeedError, SeedTypeError
 from formation_env.config import FormationConfig
@@ -77,6 +78,7 @@ def _bounds() -> st.SearchStrategy:
     return st.one_of(st.fixed_dictionaries({}, optional={"x": side, "y": side, "z": side}), st.none(), JUNK)
 
 
+RANGES = [f.name for f in dataclasses.fields(formation_env.randomisation.VehicleRandomisation)]
 VALUES = {
     "num_agents": count(1, 8),
     "formation": st.one_of(
@@ -117,6 +119,11 @@ VALUES = {
     "airframe": st.sampled_from(["paper", "crazyflie", "crazyflie", "tello", 3]),
     "rotors": nested(formation_env.airframes.RotorParams, 1e-3, 5.0),
     "wind": nested(formation_env.wind.WindParams, 0.0, 20.0),
+    "randomisation": st.one_of(
+        st.dictionaries(st.sampled_from(RANGES), pair(0.0, 3.0), max_size=3),
+        st.dictionaries(st.sampled_from(RANGES + ["bogus"]), pair(0.0, 3.0), max_size=2),
+        JUNK,
+    ),
 }
 assert set(VALUES) == set(FIELDS) - {"scenario"}  # the whole config space
 
