@@ -61,7 +61,8 @@ def run_episodes(
     seeds it has sinks for, as the batch flies (it only reads the core).
     ``cost``: a dict to which the wall time of the policy's ``act`` and of the core's ``step``
     (``policy_s``, ``env_s``) and the agent steps they took (``agent_steps``: steps times the
-    batch's quadrotors, ended ones included) are added.
+    batch's quadrotors, ended ones included) are added; each batch's first step is left out (it
+    may compile the kernels or start their threads).
     """
     seeds = list(seeds)
     cost = {} if cost is None else cost
@@ -95,15 +96,16 @@ def run_episodes(
             "alive": [core.alive.copy()],
             "time": [core.time().copy()],
         }
-        for _ in range(core.max_steps):
+        for k in range(core.max_steps):
             try:
                 t0 = time.perf_counter()
                 actions = policy.act(obs)
                 t1 = time.perf_counter()
                 r = core.step(actions)
-                cost["policy_s"] += t1 - t0
-                cost["env_s"] += time.perf_counter() - t1
-                cost["agent_steps"] += obs.shape[0] * obs.shape[1]
+                if k > 0:
+                    cost["policy_s"] += t1 - t0
+                    cost["env_s"] += time.perf_counter() - t1
+                    cost["agent_steps"] += obs.shape[0] * obs.shape[1]
             except V.ActionError as err:  # name the policy and the episode's seed
                 where = f" (seed {chunk[err.env_index]})" if err.env_index is not None else ""
                 raise V.ActionError(

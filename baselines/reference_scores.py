@@ -76,12 +76,20 @@ NOTES = {
 
 # The robustness section: (a) the named realistic scenarios, (b) a sweep of the mean wind across
 # the path (+y) on the Crazyflie forest, (c) a sweep of the sensing noise on the forest.
-ROBUST_SCENARIOS = ("cf_paper", "cf_forest_light_wind", "cf_forest_strong_wind", "paper_obstacle_noisy", "forest_noisy")
+ROBUST_SCENARIOS = (
+    "cf_paper",
+    "cf_forest_light_wind",
+    "cf_forest_strong_wind",
+    "cf_forest_randomised",
+    "paper_obstacle_noisy",
+    "forest_noisy",
+)
 # Each robust scenario's undisturbed counterpart in the suite (the paper's airframe, still air, exact sensing).
 UNDISTURBED = {
     "cf_paper": "paper_obstacle",
     "cf_forest_light_wind": "forest",
     "cf_forest_strong_wind": "forest",
+    "cf_forest_randomised": "forest",
     "paper_obstacle_noisy": "paper_obstacle",
     "forest_noisy": "forest",
     "cf_forest": "forest",
@@ -148,7 +156,10 @@ def compute_cells(
 ROBUST_NOTE = (
     "The baselines and the shipped policy act on the observation the scenario gives (noisy and one agent "
     "step late where the sensing is on); the shipped policy flies the Crazyflie zero-shot through its "
-    "`apf_residual` action (trained on the paper's airframe, exact sensing, still air). Wind sweep: "
+    "`apf_residual` action (trained on the paper's airframe, exact sensing, still air). "
+    "`cf_forest_randomised` also draws each quadrotor's mass, inertia, motor time constant, thrust and drag "
+    "and each episode's wind level (`VehicleRandomisation`, docs/physics.md); the controllers keep the "
+    "nominal values. Wind sweep: "
     "`cf_forest` with a mean wind of the given speed across the path (+y) and Dryden turbulence with W20 "
     "piecewise linear through the scenarios' pairs (0, 0), (1, 3) and (3, 7.7) m/s (4 m/s: 10.05), no gusts "
     "(`cf_forest_strong_wind` adds them). Noise sweep: `forest` with `REALISTIC` sensing, every standard "
@@ -381,10 +392,12 @@ def robust_markdown(section: dict[str, Any], suite: dict[str, Any]) -> list[str]
 
 SWARM_NOTE = (
     "Every episode of a cell flies in one batch ({episodes} formations side by side). Cost: microseconds of "
-    "wall time per agent step, of the policy's `act` (observations to actions, NumPy for the baselines, the "
-    "network and the APF + PD guidance it corrects for the shipped policy) and of the core's step (the "
-    "compiled physics, sensing with the cell list and bookkeeping); ended quadrotors are counted, and the "
-    "machine (2 cores) ran other work beside it, so compare the rows with each other. The shipped policy "
+    "wall time per agent step (each batch's first step left out), of the policy's `act` (observations to "
+    "actions: the baselines' APF + PD guidance in NumPy, the shipped policy's network) and of the core's "
+    "step (the compiled physics, sensing with the cell list and bookkeeping; for the shipped policy also "
+    "the line-of-sight APF + PD setpoint that its `apf_residual` action corrects, computed in the step); "
+    "ended quadrotors are counted, and the machine (2 cores) ran other work beside it, so compare the "
+    "rows with each other. The shipped policy "
     "flies zero-shot: trained on three quadrotors, it observes its two nearest neighbours and eight nearest "
     "obstacles (its model JSON). Success needs every quadrotor of the swarm in its slot with none lost, so it "
     "is rare at this size: agents collided and the final formation error say more."
