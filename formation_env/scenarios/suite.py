@@ -7,7 +7,9 @@ fixes the layout: training uses seeds below :data:`EVAL_SEED_BASE`, evaluation s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cache, cached_property
 from typing import Any
 
 import numpy as np
@@ -19,6 +21,8 @@ from formation_env.scenarios.paper import PAPER_OBSTACLES
 # and model selection during training uses seeds from VALIDATION_SEED_BASE (below EVAL_SEED_BASE).
 EVAL_SEED_BASE = 10_000
 VALIDATION_SEED_BASE = 5_000
+# Up to this many clear points an ObstacleField tests a candidate against each in turn, beyond it as arrays.
+_FEW_POINTS = 8
 
 
 def _row(x0: float, y0: float, x1: float, y1: float, radius: float, spacing: float) -> tuple:
@@ -60,21 +64,76 @@ class ObstacleField:
         return int(self.count[1])
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        x0, x1, y0, y1 = self.region
+        """Candidates ``(x, y, r)`` drawn one after another, each kept if clear of the points and
+        of every cylinder kept before it, until ``n`` are kept or ``tries`` drawn.
+
+        Bit for bit the numbers, their order and the layout of the plain loop (draw a candidate,
+        test it, keep it or not; tests/scenarios/test_layout_streams.py has it): the candidates
+        come in batches of as many as are still missing (each keeps at most one, so the plain
+        loop draws every one of them too), and each test decides as ``np.hypot(dx, dy) < limit``
+        there (:func:`_closer`, or ``np.hypot`` over arrays for many points)."""
         n = int(rng.integers(self.count[0], self.count[1] + 1))
-        pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+        low, high, pts = self._constants
+        keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
+        few = pts.tolist() if len(pts) <= _FEW_POINTS else None  # points tested one by one, or as arrays
         out: list[tuple[float, float, float]] = []
-        for _ in range(self.tries):
-            if len(out) == n:
-                break
-            x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
-            r = rng.uniform(*self.radius)
-            if len(pts) and np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)) < r + self.keep_clear:
-                continue
-            if any(np.hypot(ox - x, oy - y) < r + orad + self.gap for ox, oy, orad in out):
-                continue
-            out.append((x, y, r))
+        drawn = 0
+        while len(out) < n and drawn < tries:
+            k = min(n - len(out), tries - drawn)
+            c = _uniform(rng, low[: 3 * k], high[: 3 * k]).reshape(k, 3)  # x, y, r of each in turn
+            drawn += k
+            if few is None:  # clear of the start positions and destination slots
+                near = np.hypot(pts[None, :, 0] - c[:, 0, None], pts[None, :, 1] - c[:, 1, None]).min(axis=1)
+                clear = (~(near < c[:, 2] + keep)).tolist()
+            else:
+                clear = [True] * k
+            for (x, y, r), ok in zip(c.tolist(), clear):
+                if not ok or (few and any(_closer(px - x, py - y, r + keep) for px, py in few)):
+                    continue
+                if not any(_closer(ox - x, oy - y, r + orad + gap) for ox, oy, orad in out):
+                    out.append((x, y, r))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+    @cached_property
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates) and the clear points (P, 2)."""
+        x0, x1, y0, y1 = (float(v) for v in self.region)
+        r0, r1 = (float(v) for v in self.radius)
+        t = max(int(self.tries), 0)
+        low = np.tile(np.array([x0, y0, r0]), t)
+        high = np.tile(np.array([x1, y1, r1]), t)
+        return low, high, np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+
+
+def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``rng.uniform(low, high)`` for arrays, the same numbers (``low + (high - low) * u`` of one
+    ``rng.random()`` each, in order) without its checks of the bounds, where this numpy computes
+    its uniform draws that way (without a fused multiply-add: :func:`_uniform_is_affine`)."""
+    if _uniform_is_affine():
+        return low + (high - low) * rng.random(len(low))
+    return rng.uniform(low, high)
+
+
+@cache
+def _uniform_is_affine() -> bool:
+    """Whether ``Generator.uniform(low, high)`` is ``low + (high - low) * Generator.random()``
+    to the bit, on 4096 draws of assorted bounds (a multiply-add fused in numpy's C code would
+    round once instead of twice, and differ in a good part of them)."""
+    g = np.random.default_rng(20261217)
+    low = g.uniform(-50.0, 50.0, 4096)
+    high = low + g.uniform(0.0, 20.0, 4096)
+    a = np.random.default_rng(1).uniform(low, high)
+    b = low + (high - low) * np.random.default_rng(1).random(4096)
+    return bool(np.array_equal(a, b))
+
+
+def _closer(dx: float, dy: float, limit: float) -> bool:
+    """``np.hypot(dx, dy) < limit``, decided on ``math.hypot`` (both within an ulp of the exact
+    distance: IEEE 754 hypot, CPython's mathmodule.c) unless it lies that close to ``limit``."""
+    h = math.hypot(dx, dy)
+    if abs(h - limit) > 1e-9 * abs(limit) + 1e-300:
+        return h < limit
+    return bool(np.hypot(dx, dy) < limit)
 
 
 def _clear_points(n: int, formation: str, spacing: float) -> tuple:
@@ -208,12 +267,27 @@ class Mixture:
         return max(lay.max_count if callable(lay) else len(lay) for lay in self.layouts)
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        if self.weights is None:
-            pick = self.layouts[int(rng.integers(len(self.layouts)))]
+        p, static = self._constants
+        if p is None:
+            k = int(rng.integers(len(self.layouts)))
         else:
+            k = int(rng.choice(len(self.layouts), p=p))
+        pick = self.layouts[k]
+        return pick(rng) if callable(pick) else static[k].copy()
+
+    @cached_property
+    def _constants(self) -> tuple[np.ndarray | None, dict[int, np.ndarray]]:
+        """The probabilities of the layouts (``None``: equally likely) and the static ones as (M, 3) arrays, by index."""
+        p = None
+        if self.weights is not None:
             w = np.asarray(self.weights, dtype=np.float64)
-            pick = self.layouts[int(rng.choice(len(self.layouts), p=w / w.sum()))]
-        return pick(rng) if callable(pick) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
+            p = w / w.sum()
+        static = {
+            k: np.asarray(lay, dtype=np.float64).reshape(-1, 3)
+            for k, lay in enumerate(self.layouts)
+            if not callable(lay)
+        }
+        return p, static
 
 
 def train_mix() -> dict[str, Any]:

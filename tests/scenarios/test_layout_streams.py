@@ -1,0 +1,213 @@
+"""The faster layout generators and layout check against the plain code they replace: the same
+random numbers drawn in the same order, the same layouts and the same verdicts, bit for bit.
+
+The references below are the straightforward versions (one candidate drawn and tested at a
+time with scalar ``Generator.uniform`` and ``np.hypot``; the layout checks one by one), kept
+here as they were before the generators drew and tested candidates in batches.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import formation_env
+from formation_env import validation as V
+from formation_env.core import FormationCore
+from formation_env.scenarios import get_scenario
+from formation_env.scenarios.families import generators
+from formation_env.scenarios.suite import Mixture, ObstacleField, _closer, _uniform, _uniform_is_affine
+from formation_env.validation import ConfigError, real_array
+
+
+def reference_field(f: ObstacleField, rng: np.random.Generator) -> np.ndarray:
+    x0, x1, y0, y1 = f.region
+    n = int(rng.integers(f.count[0], f.count[1] + 1))
+    pts = np.asarray(f.clear_points, dtype=np.float64).reshape(-1, 2)
+    out: list[tuple[float, float, float]] = []
+    for _ in range(f.tries):
+        if len(out) == n:
+            break
+        x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
+        r = rng.uniform(*f.radius)
+        if len(pts) and np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)) < r + f.keep_clear:
+            continue
+        if any(np.hypot(ox - x, oy - y) < r + orad + f.gap for ox, oy, orad in out):
+            continue
+        out.append((x, y, r))
+    return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def reference_mixture(m: Mixture, rng: np.random.Generator, draw) -> np.ndarray:
+    if m.weights is None:
+        pick = m.layouts[int(rng.integers(len(m.layouts)))]
+    else:
+        w = np.asarray(m.weights, dtype=np.float64)
+        pick = m.layouts[int(rng.choice(len(m.layouts), p=w / w.sum()))]
+    if not callable(pick):
+        return np.asarray(pick, dtype=np.float64).reshape(-1, 3)
+    return draw(pick, rng)
+
+
+def reference_check_layout(obstacles, capacity, starts, destinations, quad_radius, where):
+    try:
+        obs = real_array("obstacles", obstacles, 3, what="an (M, 3) array of (x, y, radius) rows")
+    except ConfigError as e:
+        raise type(e)(f"the obstacle generator of {where} made an invalid layout: {e}") from None
+    if len(obs) > capacity:
+        raise ConfigError(
+            f"the obstacle generator of {where} made {len(obs)} obstacles, more than max_obstacles={capacity}"
+        )
+    if np.any(obs[:, 2] <= 0):
+        j = int(np.flatnonzero(obs[:, 2] <= 0)[0])
+        raise ConfigError(
+            f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} with a "
+            f"radius <= 0; valid: radius > 0"
+        )
+    for label, points in (("start position", starts), ("destination slot", destinations)):
+        if points is None or not len(obs):
+            continue
+        clear = np.linalg.norm(points[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
+        bad = np.argwhere(clear < quad_radius)
+        if len(bad):
+            i, j = bad[0]
+            raise ConfigError(
+                f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} on the "
+                f"{label} of quad_{i} {tuple(np.round(points[i], 6).tolist())}; valid: surfaces at "
+                f"least quad_radius={quad_radius:g} m from every start position and destination slot"
+            )
+    return obs
+
+
+def _fields() -> dict[str, ObstacleField]:
+    out = {s: get_scenario(s)["obstacles"] for s in ("forest", "forest_dense", "forest_6", "v_forest", "forest_n24")}
+    out["swarm_64_forest"] = get_scenario("swarm_64_forest")["obstacles"]  # 128 clear points: tested as arrays
+    out.update({k: g for k, g in generators().items() if isinstance(g, ObstacleField)})
+    out["no clear points"] = ObstacleField(count=(5, 9), radius=(0.2, 0.4), gap=0.5)
+    out["too few tries"] = ObstacleField(count=(10, 30), tries=40, keep_clear=2, gap=1)  # ints; often short
+    out["none"] = ObstacleField(count=(0, 2))
+    return out
+
+
+def _same_stream(a: np.random.Generator, b: np.random.Generator) -> bool:
+    return a.bit_generator.state == b.bit_generator.state and a.random() == b.random()
+
+
+@pytest.mark.parametrize("name", list(_fields()))
+def test_obstacle_field_draws_the_plain_loops_numbers_and_layouts(name):
+    f = _fields()[name]
+    seeds = range(150) if name.startswith("swarm") else range(1000)
+    lengths = set()
+    for s in seeds:
+        a, b = np.random.default_rng(s), np.random.default_rng(s)
+        b.integers(7)  # a generator with a buffered 32-bit half (as after other draws of a reset)
+        a.integers(7)
+        got, want = f(a), reference_field(f, b)
+        assert got.dtype == want.dtype and got.shape == want.shape and got.tobytes() == want.tobytes(), s
+        assert _same_stream(a, b), s
+        lengths.add(len(got))
+    assert len(lengths) > 1 or name == "none"
+
+
+@pytest.mark.parametrize("name", ["train_mix", "train_traps", "train_woods", "forests", "families_mix"])
+def test_mixtures_draw_the_plain_mixtures_numbers_and_layouts(name):
+    m = get_scenario(name)["obstacles"]
+
+    def draw(gen, rng):
+        return reference_field(gen, rng) if isinstance(gen, ObstacleField) else gen(rng)
+
+    for s in range(300):
+        a, b = np.random.default_rng(s), np.random.default_rng(s)
+        got, want = m(a), reference_mixture(m, b, draw)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes(), s
+        assert _same_stream(a, b), s
+    static = m(np.random.default_rng(0))
+    static[:] = 0.0  # a copy: the next draw of the same static layout is unchanged
+    assert m(np.random.default_rng(0)).tobytes() == reference_mixture(m, np.random.default_rng(0), draw).tobytes()
+
+
+def test_core_resets_lay_out_the_plain_generators_layouts():
+    """Through FormationCore.reset: each environment's start noise, then its layout, from its own generator."""
+    cfg = formation_env.make_config("forest")
+    core = FormationCore(cfg, 16)
+    seeds = list(range(100, 116))
+    core.reset(seeds=seeds)
+    for e, s in enumerate(seeds):
+        rng = np.random.default_rng(s)
+        rng.uniform(-cfg.start_noise, cfg.start_noise, size=(cfg.num_agents, 2))
+        want = reference_field(cfg.obstacles, rng)
+        assert core.obstacles[e][core.obstacle_mask[e]].tobytes() == want.tobytes()
+
+
+def test_uniform_draws_are_generator_uniform():
+    # The platform check itself, then the draws of the fields' bounds against Generator.uniform.
+    assert isinstance(_uniform_is_affine(), bool)
+    low = np.tile([2.5, -3.0, 0.2, -1e3, 7.0, 0.0], 50)
+    high = np.tile([9.5, 3.0, 0.45, 1e3, 7.0, 1e-300], 50)
+    for s in range(20):
+        assert _uniform(np.random.default_rng(s), low, high).tobytes() == (
+            np.random.default_rng(s).uniform(low, high).tobytes()
+        )
+
+
+def test_closer_decides_as_numpy_hypot():
+    rng = np.random.default_rng(5)
+    dx, dy = rng.normal(0, 3, 20000), rng.normal(0, 3, 20000)
+    dx[:50], dy[:50] = 0.0, 0.0
+    h = np.hypot(dx, dy)
+    # limits right at the distance, an ulp either side, and anywhere
+    limits = np.concatenate([h, np.nextafter(h, np.inf), np.nextafter(h, -np.inf), rng.uniform(0, 10, 20000)])
+    dx, dy = np.tile(dx, 4), np.tile(dy, 4)
+    got = [_closer(a, b, c) for a, b, c in zip(dx.tolist(), dy.tolist(), limits.tolist())]
+    assert got == (np.hypot(dx, dy) < limits).tolist()
+    assert _closer(3.0, 4.0, 5.0) is False and _closer(3.0, 4.0, math.nextafter(5.0, 6.0)) is True
+
+
+def _verdict(fn, *args):
+    try:
+        return fn(*args).tobytes()
+    except ConfigError as e:
+        return (type(e), str(e))
+
+
+def test_check_layout_gives_the_plain_checks_verdicts():
+    cfg = formation_env.make_config("forest")
+    gen = cfg.obstacles
+    starts0 = cfg.start_positions()[:, :2]
+    dest = cfg.path.position(cfg.path.duration) + cfg.offsets()[:, :2]
+    rng = np.random.default_rng(11)
+    cases = []
+    for _ in range(300):
+        obs = gen(rng)
+        starts = starts0 + rng.uniform(-0.5, 0.5, size=starts0.shape)
+        cases.append((obs, starts, dest))
+        moved = obs.copy()
+        if len(moved):
+            moved[0, :2] = starts[rng.integers(len(starts))] + rng.uniform(-0.6, 0.6, 2)  # at or near a start
+        cases.append((moved, starts, dest))
+        near = obs.copy()
+        if len(near):
+            near[-1, :2] = dest[rng.integers(len(dest))] + rng.uniform(-0.8, 0.8, 2)
+        cases.append((near, starts, None))
+        cases.append((near, starts, dest))
+    bad = [
+        np.array([[5.0, 0.0, np.nan]]),
+        np.array([[5.0, 0.0, 0.0]]),
+        np.array([[5.0, 0.0, -0.2], [6.0, 1.0, 0.3]]),
+        np.array([[5.0, 0.0, 0.3]] * 9),
+        np.array([[5.0, 0.0, 2e6]]),
+        np.array([[5.0, 0.0]]),
+        np.zeros((0, 3)),
+        np.array([[5, 0, 1]]),  # integers: checked one by one, converted
+        np.array([[5.0, 0.0, 0.3]], dtype=np.float32),
+        [(5.0, 0.0, 0.3)],
+        "wall",
+    ]
+    cases += [(b, starts0, dest) for b in bad]
+    verdicts = set()
+    for obs, starts, d in cases:
+        args = (obs, 8, starts, d, cfg.quad_radius, "scenario 'forest' (environment 0, seed 1)")
+        want = _verdict(reference_check_layout, *args)
+        assert _verdict(V.check_layout, *args) == want
+        verdicts.add(isinstance(want, tuple))
+    assert verdicts == {True, False}  # both passes and failures among the cases
