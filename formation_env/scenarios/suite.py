@@ -8,6 +8,7 @@ fixes the layout: training uses seeds below :data:`EVAL_SEED_BASE`, evaluation s
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from functools import cache, cached_property
 from typing import Any
@@ -21,8 +22,6 @@ from formation_env.scenarios.paper import PAPER_OBSTACLES
 # and model selection during training uses seeds from VALIDATION_SEED_BASE (below EVAL_SEED_BASE).
 EVAL_SEED_BASE = 10_000
 VALIDATION_SEED_BASE = 5_000
-# Up to this many clear points an ObstacleField tests a candidate against each in turn, beyond it as arrays.
-_FEW_POINTS = 8
 
 
 def _row(x0: float, y0: float, x1: float, y1: float, radius: float, spacing: float) -> tuple:
@@ -71,38 +70,40 @@ class ObstacleField:
         test it, keep it or not; tests/scenarios/test_layout_streams.py has it): the candidates
         come in batches of as many as are still missing (each keeps at most one, so the plain
         loop draws every one of them too), and each test decides as ``np.hypot(dx, dy) < limit``
-        there (:func:`_closer`, or ``np.hypot`` over arrays for many points)."""
+        there (:func:`_closer`), for the clear points within reach only."""
         n = int(rng.integers(self.count[0], self.count[1] + 1))
-        low, high, pts = self._constants
+        low, high, px, py, reach = self._constants
         keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
-        few = pts.tolist() if len(pts) <= _FEW_POINTS else None  # points tested one by one, or as arrays
         out: list[tuple[float, float, float]] = []
         drawn = 0
         while len(out) < n and drawn < tries:
             k = min(n - len(out), tries - drawn)
             c = _uniform(rng, low[: 3 * k], high[: 3 * k]).reshape(k, 3)  # x, y, r of each in turn
             drawn += k
-            if few is None:  # clear of the start positions and destination slots
-                near = np.hypot(pts[None, :, 0] - c[:, 0, None], pts[None, :, 1] - c[:, 1, None]).min(axis=1)
-                clear = (~(near < c[:, 2] + keep)).tolist()
-            else:
-                clear = [True] * k
-            for (x, y, r), ok in zip(c.tolist(), clear):
-                if not ok or (few and any(_closer(px - x, py - y, r + keep) for px, py in few)):
+            for x, y, r in c.tolist():
+                # clear of the start positions and destination slots: of those within reach along x
+                # (the others are farther than r + keep_clear, by a margin far above any rounding)
+                w = reach + 1e-9 * abs(x)
+                near = range(bisect_left(px, x - w), bisect_right(px, x + w))
+                if any(_closer(px[i] - x, py[i] - y, r + keep) for i in near):
                     continue
                 if not any(_closer(ox - x, oy - y, r + orad + gap) for ox, oy, orad in out):
                     out.append((x, y, r))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
 
     @cached_property
-    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates) and the clear points (P, 2)."""
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, list[float], list[float], float]:
+        """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates), the clear
+        points' x and y in order of x, and the reach in x beyond which none can be in the way."""
         x0, x1, y0, y1 = (float(v) for v in self.region)
         r0, r1 = (float(v) for v in self.radius)
         t = max(int(self.tries), 0)
         low = np.tile(np.array([x0, y0, r0]), t)
         high = np.tile(np.array([x1, y1, r1]), t)
-        return low, high, np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+        pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+        pts = pts[np.argsort(pts[:, 0], kind="stable")]
+        reach = (abs(r0) + abs(r1) + abs(float(self.keep_clear))) * (1.0 + 1e-6) + 1e-9
+        return low, high, pts[:, 0].tolist(), pts[:, 1].tolist(), reach
 
 
 def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
