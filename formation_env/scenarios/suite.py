@@ -74,21 +74,31 @@ class ObstacleField:
         n = int(rng.integers(self.count[0], self.count[1] + 1))
         low, high, px, py, reach = self._constants
         keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
-        out: list[tuple[float, float, float]] = []
+        out: list[tuple[float, float, float]] = []  # in the order kept
+        kx: list[float] = []  # their x, ascending, and their (x, y, r) in that order
+        by_x: list[tuple[float, float, float]] = []
+        apart = (abs(low[2]) + abs(high[2]) + abs(gap)) * (1.0 + 1e-6) + 1e-9 if tries else 0.0
         drawn = 0
         while len(out) < n and drawn < tries:
             k = min(n - len(out), tries - drawn)
             c = _uniform(rng, low[: 3 * k], high[: 3 * k]).reshape(k, 3)  # x, y, r of each in turn
             drawn += k
             for x, y, r in c.tolist():
-                # clear of the start positions and destination slots: of those within reach along x
-                # (the others are farther than r + keep_clear, by a margin far above any rounding)
+                # Each test only on what lies within reach along x: the start positions and
+                # destination slots, then the cylinders kept (the others are farther than the
+                # limit by a margin far above any rounding).
                 w = reach + 1e-9 * abs(x)
                 near = range(bisect_left(px, x - w), bisect_right(px, x + w))
                 if any(_closer(px[i] - x, py[i] - y, r + keep) for i in near):
                     continue
-                if not any(_closer(ox - x, oy - y, r + orad + gap) for ox, oy, orad in out):
-                    out.append((x, y, r))
+                w = apart + abs(r) + 1e-9 * abs(x)
+                near = range(bisect_left(kx, x - w), bisect_right(kx, x + w))
+                if any(_closer(by_x[i][0] - x, by_x[i][1] - y, r + by_x[i][2] + gap) for i in near):
+                    continue
+                out.append((x, y, r))
+                i = bisect_right(kx, x)
+                kx.insert(i, x)
+                by_x.insert(i, (x, y, r))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
 
     @cached_property
