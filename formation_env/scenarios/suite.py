@@ -7,7 +7,10 @@ fixes the layout: training uses seeds below :data:`EVAL_SEED_BASE`, evaluation s
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
+from functools import cache, cached_property
 from typing import Any
 
 import numpy as np
@@ -60,21 +63,88 @@ class ObstacleField:
         return int(self.count[1])
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        x0, x1, y0, y1 = self.region
+        """Candidates ``(x, y, r)`` drawn one after another, each kept if clear of the points and
+        of every cylinder kept before it, until ``n`` are kept or ``tries`` drawn.
+
+        Bit for bit the numbers, their order and the layout of the plain loop (draw a candidate,
+        test it, keep it or not; tests/scenarios/test_layout_streams.py has it): the candidates
+        come in batches of as many as are still missing (each keeps at most one, so the plain
+        loop draws every one of them too), and each test decides as ``np.hypot(dx, dy) < limit``
+        there (:func:`_closer`), for the clear points within reach only."""
         n = int(rng.integers(self.count[0], self.count[1] + 1))
-        pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
-        out: list[tuple[float, float, float]] = []
-        for _ in range(self.tries):
-            if len(out) == n:
-                break
-            x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
-            r = rng.uniform(*self.radius)
-            if len(pts) and np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y)) < r + self.keep_clear:
-                continue
-            if any(np.hypot(ox - x, oy - y) < r + orad + self.gap for ox, oy, orad in out):
-                continue
-            out.append((x, y, r))
+        low, high, px, py, reach = self._constants
+        keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
+        out: list[tuple[float, float, float]] = []  # in the order kept
+        kx: list[float] = []  # their x, ascending, and their (x, y, r) in that order
+        by_x: list[tuple[float, float, float]] = []
+        apart = (abs(low[2]) + abs(high[2]) + abs(gap)) * (1.0 + 1e-6) + 1e-9 if tries else 0.0
+        drawn = 0
+        while len(out) < n and drawn < tries:
+            k = min(n - len(out), tries - drawn)
+            c = _uniform(rng, low[: 3 * k], high[: 3 * k]).reshape(k, 3)  # x, y, r of each in turn
+            drawn += k
+            for x, y, r in c.tolist():
+                # Each test only on what lies within reach along x: the start positions and
+                # destination slots, then the cylinders kept (the others are farther than the
+                # limit by a margin far above any rounding).
+                w = reach + 1e-9 * abs(x)
+                near = range(bisect_left(px, x - w), bisect_right(px, x + w))
+                if any(_closer(px[i] - x, py[i] - y, r + keep) for i in near):
+                    continue
+                w = apart + abs(r) + 1e-9 * abs(x)
+                near = range(bisect_left(kx, x - w), bisect_right(kx, x + w))
+                if any(_closer(by_x[i][0] - x, by_x[i][1] - y, r + by_x[i][2] + gap) for i in near):
+                    continue
+                out.append((x, y, r))
+                i = bisect_right(kx, x)
+                kx.insert(i, x)
+                by_x.insert(i, (x, y, r))
         return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+    @cached_property
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, list[float], list[float], float]:
+        """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates), the clear
+        points' x and y in order of x, and the reach in x beyond which none can be in the way."""
+        x0, x1, y0, y1 = (float(v) for v in self.region)
+        r0, r1 = (float(v) for v in self.radius)
+        t = max(int(self.tries), 0)
+        low = np.tile(np.array([x0, y0, r0]), t)
+        high = np.tile(np.array([x1, y1, r1]), t)
+        pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
+        pts = pts[np.argsort(pts[:, 0], kind="stable")]
+        reach = (abs(r0) + abs(r1) + abs(float(self.keep_clear))) * (1.0 + 1e-6) + 1e-9
+        return low, high, pts[:, 0].tolist(), pts[:, 1].tolist(), reach
+
+
+def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``rng.uniform(low, high)`` for arrays, the same numbers (``low + (high - low) * u`` of one
+    ``rng.random()`` each, in order) without its checks of the bounds, where this numpy computes
+    its uniform draws that way (without a fused multiply-add: :func:`_uniform_is_affine`)."""
+    if _uniform_is_affine():
+        return low + (high - low) * rng.random(len(low))
+    return rng.uniform(low, high)
+
+
+@cache
+def _uniform_is_affine() -> bool:
+    """Whether ``Generator.uniform(low, high)`` is ``low + (high - low) * Generator.random()``
+    to the bit, on 4096 draws of assorted bounds (a multiply-add fused in numpy's C code would
+    round once instead of twice, and differ in a good part of them)."""
+    g = np.random.default_rng(20261217)
+    low = g.uniform(-50.0, 50.0, 4096)
+    high = low + g.uniform(0.0, 20.0, 4096)
+    a = np.random.default_rng(1).uniform(low, high)
+    b = low + (high - low) * np.random.default_rng(1).random(4096)
+    return bool(np.array_equal(a, b))
+
+
+def _closer(dx: float, dy: float, limit: float) -> bool:
+    """``np.hypot(dx, dy) < limit``, decided on ``math.hypot`` (both within an ulp of the exact
+    distance: IEEE 754 hypot, CPython's mathmodule.c) unless it lies that close to ``limit``."""
+    h = math.hypot(dx, dy)
+    if abs(h - limit) > 1e-9 * abs(limit) + 1e-300:
+        return h < limit
+    return bool(np.hypot(dx, dy) < limit)
 
 
 def _clear_points(n: int, formation: str, spacing: float) -> tuple:
@@ -208,12 +278,27 @@ class Mixture:
         return max(lay.max_count if callable(lay) else len(lay) for lay in self.layouts)
 
     def __call__(self, rng: np.random.Generator) -> np.ndarray:
-        if self.weights is None:
-            pick = self.layouts[int(rng.integers(len(self.layouts)))]
+        p, static = self._constants
+        if p is None:
+            k = int(rng.integers(len(self.layouts)))
         else:
+            k = int(rng.choice(len(self.layouts), p=p))
+        pick = self.layouts[k]
+        return pick(rng) if callable(pick) else static[k].copy()
+
+    @cached_property
+    def _constants(self) -> tuple[np.ndarray | None, dict[int, np.ndarray]]:
+        """The probabilities of the layouts (``None``: equally likely) and the static ones as (M, 3) arrays, by index."""
+        p = None
+        if self.weights is not None:
             w = np.asarray(self.weights, dtype=np.float64)
-            pick = self.layouts[int(rng.choice(len(self.layouts), p=w / w.sum()))]
-        return pick(rng) if callable(pick) else np.asarray(pick, dtype=np.float64).reshape(-1, 3)
+            p = w / w.sum()
+        static = {
+            k: np.asarray(lay, dtype=np.float64).reshape(-1, 3)
+            for k, lay in enumerate(self.layouts)
+            if not callable(lay)
+        }
+        return p, static
 
 
 def train_mix() -> dict[str, Any]:
