@@ -38,7 +38,9 @@ from formation_env.scenarios.families import AGENT_SWEEP, FAMILIES
 from formation_env.scenarios.sensing import REALISTIC
 
 SHIPPED_MODEL = "baselines/models/ppo_apf_residual.zip"
-DEFAULT_POLICIES = ("apf", "apf_los", "pd", "random", SHIPPED_MODEL)
+# PPO on the position action alone: no APF at run time (docs/training.md).
+APF_FREE_MODEL = "baselines/models/ppo_position.zip"
+DEFAULT_POLICIES = ("apf", "apf_los", "pd", "random", SHIPPED_MODEL, APF_FREE_MODEL)
 TABLE_METRICS = (
     "success",
     "agents_collided",
