@@ -291,6 +291,13 @@ def check_layout(
     whole arrays; anything else goes through the checks one by one, which name what fails."""
     if isinstance(obstacles, np.ndarray) and _layout_passes(obstacles, capacity, starts, destinations, quad_radius):
         return obstacles
+    return check_layout_one_by_one(obstacles, capacity, starts, destinations, quad_radius, where)
+
+
+def check_layout_one_by_one(
+    obstacles: Any, capacity: int, starts: NDArray, destinations: NDArray | None, quad_radius: float, where: str
+) -> NDArray[np.float64]:
+    """:func:`check_layout`'s checks one by one, the first that fails named in the error."""
     try:
         obs = real_array("obstacles", obstacles, 3, what="an (M, 3) array of (x, y, radius) rows")
     except ConfigError as e:

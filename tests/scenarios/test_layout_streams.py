@@ -1,9 +1,10 @@
 """The faster layout generators and layout check against the plain code they replace: the same
 random numbers drawn in the same order, the same layouts and the same verdicts, bit for bit.
 
-The references below are the straightforward versions (one candidate drawn and tested at a
-time with scalar ``Generator.uniform`` and ``np.hypot``; the layout checks one by one), kept
-here as they were before the generators drew and tested candidates in batches.
+The generators' references below are the straightforward versions (one candidate drawn and
+tested at a time with scalar ``Generator.uniform`` and ``np.hypot``), kept here as they were
+before the generators drew and tested candidates in batches; the layout check's is its own
+one-by-one path (``validation.check_layout_one_by_one``), which names what fails.
 """
 
 import math
@@ -17,7 +18,7 @@ from formation_env.core import FormationCore
 from formation_env.scenarios import get_scenario
 from formation_env.scenarios.families import generators
 from formation_env.scenarios.suite import Mixture, ObstacleField, _closer, _uniform, _uniform_is_affine
-from formation_env.validation import ConfigError, real_array
+from formation_env.validation import ConfigError
 
 
 def reference_field(f: ObstacleField, rng: np.random.Generator) -> np.ndarray:
@@ -47,36 +48,6 @@ def reference_mixture(m: Mixture, rng: np.random.Generator, draw) -> np.ndarray:
     if not callable(pick):
         return np.asarray(pick, dtype=np.float64).reshape(-1, 3)
     return draw(pick, rng)
-
-
-def reference_check_layout(obstacles, capacity, starts, destinations, quad_radius, where):
-    try:
-        obs = real_array("obstacles", obstacles, 3, what="an (M, 3) array of (x, y, radius) rows")
-    except ConfigError as e:
-        raise type(e)(f"the obstacle generator of {where} made an invalid layout: {e}") from None
-    if len(obs) > capacity:
-        raise ConfigError(
-            f"the obstacle generator of {where} made {len(obs)} obstacles, more than max_obstacles={capacity}"
-        )
-    if np.any(obs[:, 2] <= 0):
-        j = int(np.flatnonzero(obs[:, 2] <= 0)[0])
-        raise ConfigError(
-            f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} with a "
-            f"radius <= 0; valid: radius > 0"
-        )
-    for label, points in (("start position", starts), ("destination slot", destinations)):
-        if points is None or not len(obs):
-            continue
-        clear = np.linalg.norm(points[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
-        bad = np.argwhere(clear < quad_radius)
-        if len(bad):
-            i, j = bad[0]
-            raise ConfigError(
-                f"the obstacle generator of {where} made obstacle {j} {tuple(obs[j].tolist())} on the "
-                f"{label} of quad_{i} {tuple(np.round(points[i], 6).tolist())}; valid: surfaces at "
-                f"least quad_radius={quad_radius:g} m from every start position and destination slot"
-            )
-    return obs
 
 
 def _fields() -> dict[str, ObstacleField]:
@@ -207,7 +178,7 @@ def test_check_layout_gives_the_plain_checks_verdicts():
     verdicts = set()
     for obs, starts, d in cases:
         args = (obs, 8, starts, d, cfg.quad_radius, "scenario 'forest' (environment 0, seed 1)")
-        want = _verdict(reference_check_layout, *args)
+        want = _verdict(V.check_layout_one_by_one, *args)
         assert _verdict(V.check_layout, *args) == want
         verdicts.add(isinstance(want, tuple))
     assert verdicts == {True, False}  # both passes and failures among the cases
