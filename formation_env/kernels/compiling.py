@@ -134,8 +134,8 @@ def start_threads() -> None:
     After each threaded loop, GNU OpenMP's workers spin by default, holding their core. On a
     machine with other work on it, a loop then waits for a worker that is off its core, and
     the spinning takes the core from the Python work between loops: with one of the two cores
-    here busy elsewhere, a threaded step took 6-7 us per agent step instead of 0.57 (3 x 1024
-    quadrotors; ``bench/throughput.py --swarm``, docs/benchmarks.md). The policy is read once,
+    here busy elsewhere, a threaded step took 6-7 us per agent step instead of 0.57 (1,024
+    environments of 3 quadrotors; ``bench/throughput.py``'s swarm stepper, docs/benchmarks.md). The policy is read once,
     when the OpenMP library loads with the threads, so it is set for that moment only: an
     OpenMP library loaded later (torch's, say) keeps its own default.
     """
