@@ -162,7 +162,13 @@ class FormationCore:
                 b,
                 n,
                 self.dt,
-                functools.partial(hold_action, self._command, c.quad.mass, c.quad.g),
+                functools.partial(
+                    hold_action,
+                    self._command,
+                    c.quad.mass,
+                    c.quad.g,
+                    hover_speed=c.rotors.hover_speed(c.quad) if c.rotor_level else 0.0,
+                ),
             )
             if c.sensing.active
             else None

@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 
 from formation_env import validation as V
 from formation_env.kernels.perturb import GAMMA, MIX1, MIX2, UNIT, ZIG_F, ZIG_K, ZIG_R, ZIG_W, perturb
-from formation_env.kernels.records import THRUST_TORQUE, Command
+from formation_env.kernels.records import ROTOR_SPEED, THRUST_TORQUE, Command
 from formation_env.observations import (
     ALTITUDE,
     ATTITUDE,
@@ -202,12 +202,15 @@ def entry_maps(layout: ObservationLayout) -> EntryMaps:
     return EntryMaps(quantity, component, presence)
 
 
-def hold_action(command: Command, mass: float, g: float, dim: int) -> NDArray[np.float64]:
-    """The kernel action (dim,) that holds the quadrotor: zeros (a setpoint at itself), or for
-    ``thrust_torque`` the hover thrust ``m g`` and zero torques."""
+def hold_action(command: Command, mass: float, g: float, dim: int, hover_speed: float = 0.0) -> NDArray[np.float64]:
+    """The kernel action (dim,) that holds the quadrotor: zeros (a setpoint at itself), for
+    ``thrust_torque`` the hover thrust ``m g`` and zero torques, for ``rotor_speed`` every rotor
+    at ``hover_speed`` (rad/s, the speed at which four rotors hold ``m g``)."""
     a = np.zeros(dim)
     if command.mode == THRUST_TORQUE:
         a[0] = (mass * g - command.offset[0]) / command.scale[0]
+    elif command.mode == ROTOR_SPEED:
+        a[:] = (hover_speed - command.offset) / command.scale
     return a
 
 

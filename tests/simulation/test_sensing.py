@@ -238,8 +238,8 @@ def test_the_default_draws_nothing_and_changes_nothing():
     assert np.array_equal(noisy.state, plain.state)  # the sensing draws come after the starts'
 
 
-def _twins(over_a, over_b, action_type="position", b=2, seeds=(3, 4)):
-    cores = [FormationCore(make_config("paper_obstacle", action_type=action_type, **o), b) for o in (over_a, over_b)]
+def _twins(over_a, over_b, action_type="position", b=2, seeds=(3, 4), scenario="paper_obstacle"):
+    cores = [FormationCore(make_config(scenario, action_type=action_type, **o), b) for o in (over_a, over_b)]
     first = [c.reset(seeds=list(seeds)) for c in cores]
     return cores, first
 
@@ -257,13 +257,17 @@ def test_observation_latency_is_exactly_k_agent_steps(noise):
         assert np.array_equal(lat.state, ref.state)
 
 
-@pytest.mark.parametrize("action_type", ["position", "thrust_torque"])
-def test_action_latency_is_exactly_k_agent_steps(action_type):
+@pytest.mark.parametrize(
+    "action_type,scenario",
+    [("position", "paper_obstacle"), ("thrust_torque", "paper_obstacle"), ("rotor_speed", "cf_paper")],
+)
+def test_action_latency_is_exactly_k_agent_steps(action_type, scenario):
     k = 2
-    (lat, ref), _ = _twins(dict(sensing=dict(action_latency=k)), {}, action_type)
+    (lat, ref), _ = _twins(dict(sensing=dict(action_latency=k)), {}, action_type, scenario=scenario)
     dim = ACTION_TYPES[action_type].dim
     c = lat.config
-    hold = hold_action(lat._command, c.quad.mass, c.quad.g, dim)
+    hover = c.rotors.hover_speed(c.quad) if c.rotor_level else 0.0
+    hold = hold_action(lat._command, c.quad.mass, c.quad.g, dim, hover_speed=hover)
     rng = np.random.default_rng(0)
     given = [rng.uniform(-0.3, 0.3, (2, 3, dim)) for _ in range(10)]
     for t, a in enumerate(given):
@@ -273,6 +277,10 @@ def test_action_latency_is_exactly_k_agent_steps(action_type):
     if action_type == "thrust_torque":  # the hold is the hover thrust: u1 = m g
         half = 0.5 * c.limits.max_thrust(c.quad)
         assert (hold[0] + 1.0) * half == pytest.approx(c.quad.mass * c.quad.g)
+    if action_type == "rotor_speed":  # the hold is every rotor at the speed whose four thrusts are m g
+        r = c.rotors
+        w = 0.5 * (r.speed_max + r.speed_min) + hold * 0.5 * (r.speed_max - r.speed_min)
+        assert 4 * (r.thrust_lin * w + r.thrust_quad * w * w) == pytest.approx(np.full(4, c.quad.mass * c.quad.g))
 
 
 def _rollout(core, seeds, steps=25):
