@@ -280,12 +280,7 @@ def general_markdown(section: dict[str, Any], title: str) -> list[str]:
     behind = [(scen, why) for scen, by in section["results"].items() for why in losses(by, SHIPPED_MODEL, means=True)]
     behind = [b for b in behind if b not in lost]
     lines += [
-        "",
-        f"Where {policy_label(SHIPPED_MODEL)} clearly loses to the better classical baseline "
-        "(95% intervals apart): "
-        + ("; ".join(f"**{scen}**: {why}" for scen, why in lost) if lost else "nowhere")
-        + ".",
-        "",
+        *_where_it_loses(lost),
         "Behind it on the means only (intervals overlapping): "
         + ("; ".join(f"{scen}: {why}" for scen, why in behind) if behind else "nowhere")
         + ".",
@@ -430,7 +425,12 @@ def swarm_markdown(section: dict[str, Any]) -> list[str]:
                 f"{cost.get('env_us', float('nan')):.3g} |"
             )
     lost = [(scen, why) for scen, by in section["results"].items() for why in losses(by, SHIPPED_MODEL)]
-    lines += [
+    return lines + _where_it_loses(lost)
+
+
+def _where_it_loses(lost: list[tuple[str, str]]) -> list[str]:
+    """The sentence that lists where the shipped policy clearly loses (``lost``: scenario, why)."""
+    return [
         "",
         f"Where {policy_label(SHIPPED_MODEL)} clearly loses to the better classical baseline "
         "(95% intervals apart): "
@@ -438,7 +438,6 @@ def swarm_markdown(section: dict[str, Any]) -> list[str]:
         + ".",
         "",
     ]
-    return lines
 
 
 def trained_on(model: str) -> str:
