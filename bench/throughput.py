@@ -637,6 +637,12 @@ def main(argv=None):
         " (written to bench/results_swarm.json unless --out)",
     )
     ap.add_argument(
+        "--swarm-rounds",
+        type=int,
+        default=7,
+        help="with --swarm: rounds of N = 3, 1,024 and 4,096 alternating in one process, for their ratios (default 7)",
+    )
+    ap.add_argument(
         "--airframes", action="store_true", help="only the Crazyflie and wind rows (written to bench/airframes.json)"
     )
     ap.add_argument("--one-feature", nargs=2, metavar=("FEATURE", "B"), help=argparse.SUPPRESS)
@@ -736,6 +742,7 @@ def main(argv=None):
     }
     if args.swarm:
         result["swarm"] = swarm_summary(rows)
+        result["swarm_alternating"] = swarm_alternating(args.swarm_rounds, 1.0 if args.quick else 1.5)
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
         print(f"wrote {args.out}")
@@ -773,6 +780,36 @@ def swarm_summary(rows):
         row = {"num_agents": n, "cells_ns": c, "pairs_ns": p, "cells_vs_3": c / c3, "pairs_vs_3": p / p3}
         out.append(row)
         print(f"  N={n:5d}: {c:8.0f} {p:9.0f}   {row['cells_vs_3']:.2f}x {row['pairs_vs_3']:.2f}x", flush=True)
+    return out
+
+
+SWARM_ALTERNATING_SIZES = (3, 1024, 4096)
+
+
+def swarm_alternating(rounds, min_time):
+    """Cost per agent-step (ns) of SWARM_ALTERNATING_SIZES quadrotors per env, one run of each
+    per round in one process, and each round's ratio to N = 3: the sizes see the same state of
+    the machine, which drifts by 20% and more between the separate rows above."""
+    steppers = {n: swarm_stepper(max(SWARM_BATCH // n, 1), n)[0] for n in SWARM_ALTERNATING_SIZES}
+    for step in steppers.values():
+        _one_run(step, 1.0)
+    cost = {n: [] for n in steppers}
+    for _ in range(rounds):
+        for n, step in steppers.items():
+            cost[n].append(1e9 / _one_run(step, min_time)["agent_steps_per_s"])
+    print(f"\nalternating, {rounds} rounds of {min_time} s: N, median cost per agent-step (ns), median ratio to N = 3")
+    out = []
+    for n, values in cost.items():
+        ratios = [c / c3 for c, c3 in zip(values, cost[3])]
+        row = {
+            "num_agents": n,
+            "ns": values,
+            "median_ns": statistics.median(values),
+            "median_vs_3": statistics.median(ratios),
+        }
+        row["vs_3_range"] = [min(ratios), max(ratios)]
+        out.append(row)
+        print(f"  N={n:5d}: {row['median_ns']:6.0f}   {row['median_vs_3']:.2f}x ({min(ratios):.2f}..{max(ratios):.2f})")
     return out
 
 

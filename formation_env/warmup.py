@@ -22,8 +22,8 @@ from formation_env.simulate import step
 
 def warm_up() -> float:
     """Run one reset and step of a small and of a threaded batch (the paper's airframe, with the
-    sensing model, and the Crazyflie in wind), and the open-loop integrator; returns the seconds
-    it took."""
+    sensing model, and the Crazyflie in wind), of one large swarm, and the open-loop integrator;
+    returns the seconds it took."""
     t0 = time.perf_counter()
     for name in ("paper_obstacle", "paper_obstacle_noisy", "cf_forest_strong_wind"):
         cfg = make_config(name)
@@ -31,6 +31,11 @@ def warm_up() -> float:
             core = FormationCore(cfg, envs)
             core.reset(seeds=list(range(envs)))
             core.step(np.zeros((envs, cfg.num_agents, core.action_dim)))
+    # One swarm of PARALLEL_THRESHOLD quadrotors: the threads over agents (kernels.assess).
+    swarm = make_config("paper_open", num_agents=PARALLEL_THRESHOLD, formation="grid", start="slots")
+    core = FormationCore(swarm, 1)
+    core.reset(seeds=[0])
+    core.step(np.zeros((1, swarm.num_agents, core.action_dim)))
     step(np.zeros(12), np.zeros(4))
     return time.perf_counter() - t0
 

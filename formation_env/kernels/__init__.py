@@ -3,7 +3,8 @@
 * :mod:`~formation_env.kernels.integrate` - RK4 over eqs. 1-6 with the PD cascade (eqs. 7-16);
 * :mod:`~formation_env.kernels.sense` - the observation vectors and the neighbour scan;
 * :mod:`~formation_env.kernels.contacts` - collision, crash and bounds tests;
-* :mod:`~formation_env.kernels.assess` - the per-environment pass after the physics: sense,
+* :mod:`~formation_env.kernels.assess` - the pass after the physics (per environment, or per
+  agent for fewer environments than threads): sense,
   contacts, the reward terms of :func:`formation_env.rewards.reward_terms`, and
   :mod:`~formation_env.kernels.bookkeeping` (who is still flying, the episode accumulators, the
   time to goal, done);

@@ -126,7 +126,9 @@ AgentOutputs = namedtuple("AgentOutputs", "obs real events")
 """Per agent: ``obs`` (n, D) float32, ``real`` (REAL_ROWS, n), ``events`` (EVENT_ROWS, n)."""
 
 Nearest = namedtuple(
-    "Nearest", "neighbor_distance neighbor_index obstacle_distance obstacle_index cell_start cell_items cell_points"
+    "Nearest",
+    "neighbor_distance neighbor_index obstacle_distance obstacle_index cell_start cell_items cell_points"
+    " pair_closest2 pair_touching",
 )
 """Scratch for the neighbour search: rows (n, max(k, 1)) for the k-nearest insertion of the
 neighbours and obstacles; the cell list of each environment's agents, ``cell_start`` (B, C + 1)
@@ -134,7 +136,8 @@ neighbours and obstacles; the cell list of each environment's agents, ``cell_sta
 cell_start[e, c + 1]]``, C cells at most), ``cell_items`` (n,) and ``cell_points`` (n, 3), the
 items' positions in the same order (so that a cell's scan reads memory in sequence), or all three
 empty ((0, 1), (0,) and (0, 3)): every pair is compared (see
-:func:`formation_env.kernels.sense.build_cells`)."""
+:func:`formation_env.kernels.sense.build_cells`); with a cell list, ``pair_closest2`` (n,) and
+``pair_touching`` (n,) for :func:`formation_env.kernels.sense.pair_scan` (else empty)."""
 
 # From this many agents per environment, the neighbour search uses a cell list (the same
 # neighbours, order and bits as comparing every pair, docs/swarms.md); below, every pair.
@@ -161,6 +164,8 @@ def nearest_scratch(
         np.zeros((envs, max(CELLS_PER_AGENT * per_env, 16) + 1 if cells else 1), dtype=np.int64),
         np.zeros(n if cells else 0, dtype=np.int64),
         np.zeros((n if cells else 0, 3)),
+        np.zeros(n if cells else 0),
+        np.zeros(n if cells else 0, dtype=np.int64),
     )
 
 

@@ -13,9 +13,13 @@ at any distance, and how many of higher index touch it. Below
 every pair; from there, each environment's sensed agents are first sorted into a uniform grid
 of square cells (:func:`build_cells`, a counting sort), and each agent visits the cells in rings
 of growing Chebyshev distance around its own until every agent not yet visited is provably
-farther than the sensing radius, the contact distance and the nearest one found. The same
-distances are computed by the same arithmetic and the k nearest are kept by (distance, index),
-so the result is the all-pairs one bit for bit (``tests/kernels/test_cell_list.py``).
+farther than the sensing radius, the contact distance and the nearest one found. Where one
+environment runs on one thread, :func:`pair_scan` first visits each pair of agents in the same or
+adjacent cells once, for both agents (half the distances of each agent scanning its own 3 x 3
+cells, the same ones), and only an agent whose nearest lies beyond a cell's width scans its
+rings. The same distances are computed by the same arithmetic and the k nearest are kept by
+(distance, index), whatever the order they come in, so the result is the all-pairs one bit for
+bit (``tests/kernels/test_cell_list.py``).
 """
 
 from __future__ import annotations
@@ -191,6 +195,74 @@ def _scan_cell(
 
 
 @inline
+def _pair(i, j, d2, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching):
+    """Agents ``i`` and ``j`` at squared distance ``d2``, for both: the least squared distance,
+    the touching count of the lower index, each kept among the other's k nearest by :func:`_consider`'s
+    rules and arithmetic (the same distance: the coordinate differences are negatives of each other)."""
+    if d2 < closest2s[i]:
+        closest2s[i] = d2
+    if d2 < closest2s[j]:
+        closest2s[j] = d2
+    if d2 <= reach2:
+        d = np.sqrt(d2)
+        if d < contact:
+            touching[min(i, j)] += 1
+        if k_nb > 0 and d <= radius:
+            keep_nearest_indexed(best_ds[i], best_js[i], k_nb, d, j)
+            keep_nearest_indexed(best_ds[j], best_js[j], k_nb, d, i)
+
+
+@inline
+def _pair_span(i, px, py, pz, start, stop, items, points, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching):  # fmt: skip
+    """Agent ``i`` at ``(px, py, pz)`` paired with the cell list's items ``start`` to ``stop``."""
+    for q in range(start, stop):
+        dx = points[q, 0] - px
+        dy = points[q, 1] - py
+        dz = points[q, 2] - pz
+        _pair(i, items[q], dx * dx + dy * dy + dz * dz, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching)  # fmt: skip
+
+
+@inline
+def pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, touching):
+    """Each pair of env's sensed agents (agents ``first`` on) in the same or adjacent cells of
+    ``grid`` (:func:`build_cells`), once: into every agent's k nearest (``best_ds``, ``best_js``,
+    the rows of ``nearest.neighbor_distance`` and ``neighbor_index``), least squared distance
+    (``closest2s``) and count of touching agents of higher index (``touching``), the arrays of
+    ``nearest`` passed as plain arrays (a threaded loop drops writes to a record's arrays).
+
+    Half the distances of scanning each agent's 3 x 3 cells, the same ones: the cells are at
+    least as wide as the search radius, so the k nearest and the contacts are all found, and the
+    least distance is exact when it is within a cell's width (:func:`_neighbors` scans the rings
+    of an agent for which it is not)."""
+    row = nearest.cell_start[first // world.agents_per_env]
+    items, points = nearest.cell_items, nearest.cell_points
+    nx, ny = grid[3], grid[4]
+    k_nb = sensor.num_neighbors
+    radius = sensor.sensing_radius
+    contact = 2.0 * world.quad_radius
+    reach2 = _reach2(world, sensor)
+    for q in range(first + row[0], first + row[nx * ny]):
+        i = items[q]
+        best_ds[i, :] = np.inf
+        best_js[i, :] = -1
+        closest2s[i] = np.inf
+        touching[i] = 0
+    for b in range(ny):
+        for a in range(nx):
+            c = b * nx + a
+            for q in range(first + row[c], first + row[c + 1]):
+                i = items[q]
+                px, py, pz = points[q, 0], points[q, 1], points[q, 2]
+                # The rest of its own cell, the next cell of its row, three cells of the next row.
+                _pair_span(i, px, py, pz, q + 1, first + row[c + 1], items, points, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching)  # fmt: skip
+                if a + 1 < nx:
+                    _pair_span(i, px, py, pz, first + row[c + 1], first + row[c + 2], items, points, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching)  # fmt: skip
+                if b + 1 < ny:
+                    up = (b + 1) * nx
+                    _pair_span(i, px, py, pz, first + row[up + max(a - 1, 0)], first + row[up + min(a + 1, nx - 1) + 1], items, points, contact, reach2, k_nb, radius, best_ds, best_js, closest2s, touching)  # fmt: skip
+
+
+@inline
 def _clip(v, low, high, c):
     return min(max(v, low[c]), high[c])
 
@@ -231,64 +303,95 @@ def _own(o, i, env, state, formation, sensor):
 
 
 @inline
-def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid):
+def _every_pair(i, px, py, pz, first, state, sensed, world, sensor, best_d, best_j):
+    """Agent ``i`` against every other sensed agent of its environment (:func:`_neighbors`)."""
+    contact = 2.0 * world.quad_radius
+    reach2 = _reach2(world, sensor)
+    closest2 = np.inf
+    touch = 0
+    for j in range(first, first + world.agents_per_env):
+        if j != i and sensed[j]:
+            closest2, touch = _consider(
+                i, j, px, py, pz, state[j, X], state[j, Y], state[j, Z], closest2, touch, contact, reach2,
+                sensor.num_neighbors, sensor.sensing_radius, best_d, best_j,
+            )  # fmt: skip
+    return closest2, touch
+
+
+@inline
+def _rings(i, px, py, pz, first, world, sensor, nearest, grid, best_d, best_j):
+    """Agent ``i``'s scan of its environment's cell list ``grid`` (:func:`_neighbors`), its k
+    nearest into ``best_d`` and ``best_j``. Returns ``(least squared distance, touching count)``."""
+    x0, y0, h, nx, ny = grid
+    contact = 2.0 * world.quad_radius
+    reach2 = _reach2(world, sensor)
+    k_nb = sensor.num_neighbors
+    closest2 = np.inf
+    touch = 0
+    # Rings of cells at Chebyshev distance r from the agent's own: an agent in a cell not
+    # yet visited after ring r is at least r h - CELL_MARGIN away (in x or in y).
+    row = nearest.cell_start[first // world.agents_per_env]
+    items, points = nearest.cell_items, nearest.cell_points
+    radius = sensor.sensing_radius
+    need = _search_radius(world, sensor)
+    ci = min(int((px - x0) / h), nx - 1)
+    cj = min(int((py - y0) / h), ny - 1)
+    last = max(ci, nx - 1 - ci, cj, ny - 1 - cj)
+    r = 0
+    while True:
+        for b in range(max(cj - r, 0), min(cj + r, ny - 1) + 1):
+            if b == cj - r or b == cj + r:  # a full row of the ring
+                for a in range(max(ci - r, 0), min(ci + r, nx - 1) + 1):
+                    closest2, touch = _scan_cell(
+                        i, px, py, pz, b * nx + a, first, points, row, items, closest2, touch, contact, reach2, k_nb,
+                        radius, best_d, best_j,
+                    )  # fmt: skip
+            else:  # its two ends
+                if ci - r >= 0:
+                    closest2, touch = _scan_cell(
+                        i, px, py, pz, b * nx + ci - r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
+                        radius, best_d, best_j,
+                    )  # fmt: skip
+                if ci + r <= nx - 1:
+                    closest2, touch = _scan_cell(
+                        i, px, py, pz, b * nx + ci + r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
+                        radius, best_d, best_j,
+                    )  # fmt: skip
+        bound = r * h - CELL_MARGIN
+        if r >= last or (bound > need and np.sqrt(closest2) <= bound):
+            break
+        r += 1
+    return closest2, touch
+
+
+@inline
+def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid, paired):
     """The k nearest sensed agents of agent ``i``'s environment (agents ``first`` on) within the
     sensing radius, nearest first (ties: lower index first), into ``o``. Returns ``(distance to
     the nearest sensed quadrotor's centre, how many of higher index lie within contact)``.
-    ``grid``: the environment's cell list from :func:`build_cells` (``nx = 0``: every pair)."""
+    ``grid``: the environment's cell list from :func:`build_cells` (``nx = 0``: every pair);
+    ``paired``: :func:`pair_scan` has run over it, and its results stand where they are exact."""
     low, high = sensor.low, sensor.high
     k_nb = sensor.num_neighbors
     px, py, pz = state[i, X], state[i, Y], state[i, Z]
-    contact = 2.0 * world.quad_radius
     best_d = nearest.neighbor_distance[i]
     best_j = nearest.neighbor_index[i]
-    best_d[:] = np.inf
-    best_j[:] = -1
-    closest2 = np.inf  # the least squared distance
-    touch = 0
-    reach2 = _reach2(world, sensor)
     x0, y0, h, nx, ny = grid
-    if nx == 0:
-        for j in range(first, first + world.agents_per_env):
-            if j != i and sensed[j]:
-                closest2, touch = _consider(
-                    i, j, px, py, pz, state[j, X], state[j, Y], state[j, Z], closest2, touch, contact, reach2, k_nb,
-                    sensor.sensing_radius, best_d, best_j,
-                )  # fmt: skip
-    else:
-        # Rings of cells at Chebyshev distance r from the agent's own: an agent in a cell not
-        # yet visited after ring r is at least r h - CELL_MARGIN away (in x or in y).
-        row = nearest.cell_start[first // world.agents_per_env]
-        items, points = nearest.cell_items, nearest.cell_points
-        radius = sensor.sensing_radius
-        need = _search_radius(world, sensor)
+    if paired:
+        # Exact when every cell is adjacent to the agent's, or the nearest is within a cell's
+        # width (the rings would stop after the adjacent cells).
         ci = min(int((px - x0) / h), nx - 1)
         cj = min(int((py - y0) / h), ny - 1)
-        last = max(ci, nx - 1 - ci, cj, ny - 1 - cj)
-        r = 0
-        while True:
-            for b in range(max(cj - r, 0), min(cj + r, ny - 1) + 1):
-                if b == cj - r or b == cj + r:  # a full row of the ring
-                    for a in range(max(ci - r, 0), min(ci + r, nx - 1) + 1):
-                        closest2, touch = _scan_cell(
-                            i, px, py, pz, b * nx + a, first, points, row, items, closest2, touch, contact, reach2, k_nb,
-                            radius, best_d, best_j,
-                        )  # fmt: skip
-                else:  # its two ends
-                    if ci - r >= 0:
-                        closest2, touch = _scan_cell(
-                            i, px, py, pz, b * nx + ci - r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
-                            radius, best_d, best_j,
-                        )  # fmt: skip
-                    if ci + r <= nx - 1:
-                        closest2, touch = _scan_cell(
-                            i, px, py, pz, b * nx + ci + r, first, points, row, items, closest2, touch, contact, reach2, k_nb,
-                            radius, best_d, best_j,
-                        )  # fmt: skip
-            bound = r * h - CELL_MARGIN
-            if r >= last or (bound > need and np.sqrt(closest2) <= bound):
-                break
-            r += 1
+        paired = max(ci, nx - 1 - ci, cj, ny - 1 - cj) <= 1 or np.sqrt(nearest.pair_closest2[i]) <= h - CELL_MARGIN
+    if paired:
+        closest2, touch = nearest.pair_closest2[i], nearest.pair_touching[i]
+    else:
+        best_d[:] = np.inf
+        best_j[:] = -1
+        if nx == 0:
+            closest2, touch = _every_pair(i, px, py, pz, first, state, sensed, world, sensor, best_d, best_j)
+        else:
+            closest2, touch = _rings(i, px, py, pz, first, world, sensor, nearest, grid, best_d, best_j)
     for q in range(k_nb):
         j = best_j[q]
         if j < 0:
@@ -336,16 +439,17 @@ def _obstacles(o, i, env, state, world, sensor, nearest):
 
 
 @inline
-def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, nearest, grid):
+def observe_agent(o, i, env, slot, state, sensed, formation, world, sensor, nearest, grid, paired):
     """Write agent ``i``'s observation (the ``slot``-th agent of env ``env``) into ``o`` (D,);
-    ``grid`` the environment's cell list (:func:`build_cells`).
+    ``grid`` the environment's cell list (:func:`build_cells`), ``paired`` whether
+    :func:`pair_scan` has run over it.
 
     Returns ``(slot error (m), distance to the nearest sensed quadrotor's centre (m), how many
     sensed quadrotors of higher index lie within contact distance)``: the neighbour scan is
     shared with the contact tests.
     """
     err = _own(o, i, env, state, formation, sensor)
-    closest, touch = _neighbors(o, i, i - slot, state, sensed, world, sensor, nearest, grid)
+    closest, touch = _neighbors(o, i, i - slot, state, sensed, world, sensor, nearest, grid, paired)
     if sensor.num_obstacles > 0:
         _obstacles(o, i, env, state, world, sensor, nearest)
     return err, closest, touch
@@ -355,13 +459,18 @@ def _sense(state, sensed, formation, world, sensor, nearest, obs, slot_error):
     """Observations ``obs`` (n, D) and slot errors ``slot_error`` (n,) of the agents ``sensed``
     (n,); the others get zeros and an infinite error, and nobody sees them."""
     n_env = state.shape[0] // world.agents_per_env
+    best_ds, best_js = nearest.neighbor_distance, nearest.neighbor_index  # plain arrays for pair_scan
+    closest2s, touching = nearest.pair_closest2, nearest.pair_touching
     for env in prange(n_env):
         first = env * world.agents_per_env
         grid = build_cells(env, first, state, sensed, world, sensor, nearest)
+        paired = grid[3] > 0
+        if paired:
+            pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, touching)
         for i in range(first, first + world.agents_per_env):
             if sensed[i]:
                 slot_error[i] = observe_agent(
-                    obs[i], i, env, i - first, state, sensed, formation, world, sensor, nearest, grid
+                    obs[i], i, env, i - first, state, sensed, formation, world, sensor, nearest, grid, paired
                 )[0]
             else:
                 obs[i, :] = 0.0

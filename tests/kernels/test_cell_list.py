@@ -72,6 +72,23 @@ def test_steps_with_cells_equal_every_pair(b):
     assert len(a) == len(p) and all(x == y for x, y in zip(a, p))
 
 
+def test_threads_over_agents_give_the_bits_of_threads_over_environments(monkeypatch):
+    # One environment of 600 on two threads: the threaded step runs its threads over agents
+    # (each agent scanning its own cells); with that loop turned off, over environments (the
+    # pair scan first). Every output and the episodes' ends must be the same.
+    import importlib
+
+    assess = importlib.import_module("formation_env.kernels.assess")  # the module, not the function
+    cfg = make_config("swarm_64_forest", num_agents=600, formation_spacing=0.5, start_noise=0.05)
+    monkeypatch.setattr(assess.numba, "get_num_threads", lambda: 2)  # the choice as on two threads
+    assert assess.threads_over_agents(600, 600) and not assess.threads_over_agents(3 * 1024, 1024)
+    by_agent = _run(cfg, 1, True, steps=15)
+    monkeypatch.setattr(assess, "ENVS_PER_THREAD", 0)
+    assert not assess.threads_over_agents(600, 600)
+    by_env = _run(cfg, 1, True, steps=15)
+    assert len(by_agent) == len(by_env) and all(x == y for x, y in zip(by_agent, by_env))
+
+
 def test_the_search_is_chosen_by_agents_per_environment():
     assert nearest_scratch(3 * 1000, 2, 4, 3).cell_start.shape[0] == 0  # every pair for 3
     assert nearest_scratch(CELL_LIST_MIN_AGENTS * 2, 6, 4, CELL_LIST_MIN_AGENTS).cell_start.shape[0] == 2

@@ -71,7 +71,13 @@ def test_assess_threaded_equals_serial_in_every_output():
     args = (state, core.alive.reshape(-1).copy(), np.zeros((b * n, 3)), np.full(b * n, np.inf), state[:, 2].copy())
     formation = Formation(core._leader_table[core.steps], core._offsets_xy)
     results = []
-    for variant in (assess._assess_serial, assess._assess_threaded):
+    # The threads over environments, and over agents (the loop for few large environments).
+    scratch = (np.empty((5, b)), np.empty((2, b * n), np.int64))
+    for variant, extra in (
+        (assess._assess_serial, ()),
+        (assess._assess_threaded, ()),
+        (assess._assess_by_agent_threaded, scratch),
+    ):
         episode = Episode(*(np.array(a, copy=True) for a in core._episode))
         out = AgentOutputs(
             np.empty((b * n, core.layout.dim), np.float32),
@@ -79,9 +85,11 @@ def test_assess_threaded_equals_serial_in_every_output():
             np.empty((EVENT_ROWS, b * n), bool),
         )
         env_flags = np.empty((ENV_ROWS, b), bool)
-        variant(*args, formation, core._world, core._sensor, core._rules, episode, core._nearest, out, env_flags)
+        variant(
+            *args, formation, core._world, core._sensor, core._rules, episode, core._nearest, out, env_flags, *extra
+        )
         results.append((*episode, *out, env_flags))
-    for serial, threaded in zip(*results):
-        assert np.array_equal(serial, threaded, equal_nan=True)
+    for serial, *threaded in zip(*results):
+        assert all(np.array_equal(serial, t, equal_nan=True) for t in threaded)
     goal_time = results[1][5]
     assert np.isinf(goal_time[1]) and np.all(goal_time[[0, *range(2, b)]] == core._rules.goal_step * core.dt)
