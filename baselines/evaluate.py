@@ -25,7 +25,7 @@ from scipy import stats
 
 from baselines import cli
 from baselines.registry import make_policy
-from baselines.sb3_policy import load_meta
+from baselines.sb3_policy import NOT_CARRIED, load_meta
 from formation_env import validation as V
 from formation_env.config import FormationConfig, to_dict
 from formation_env.core import METRICS, FormationCore
@@ -228,7 +228,8 @@ def config_for(policy_name: str, scenario: str, **overrides: Any) -> FormationCo
     """The config ``policy_name`` flies ``scenario`` with: a saved model (.zip) brings the settings
     its spaces depend on (its JSON's ``env``), under ``overrides``; so does an RLlib export (.pt2)."""
     if policy_name.endswith((".zip", ".pt2")):
-        overrides = {**load_meta(policy_name)["env"], **overrides}
+        carried = {k: v for k, v in load_meta(policy_name)["env"].items() if k not in NOT_CARRIED}
+        overrides = {**carried, **overrides}
     return make_config(scenario, **overrides)
 
 

@@ -37,8 +37,10 @@ SPACE_KEYS = (
     "residual_base",
     "residual_gate",
     "ctrl_dt",
-    "sim_dt",
 )
+# Settings a model's JSON may record (older ones do) that it does not bring to an evaluation: the
+# physics step is the scenario's and its airframe's (a Crazyflie flies at 5 ms whatever the model saw).
+NOT_CARRIED = ("sim_dt",)
 
 
 def meta_path(model_path: str) -> str:

@@ -413,7 +413,7 @@ class _Run:
     def env(self) -> dict[str, Any]:
         """The settings the model's spaces depend on, as ``baselines.evaluate`` applies them."""
         keys = {**ENV_DEFAULTS, **self.settings["env_overrides"]}
-        return {k: v for k, v in to_dict(self.cfg).items() if k in keys or k in ("ctrl_dt", "sim_dt")}
+        return {k: v for k, v in to_dict(self.cfg).items() if k in keys or k == "ctrl_dt"}
 
     def meta(self, model, venv) -> dict[str, Any]:
         s = self.settings

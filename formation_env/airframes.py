@@ -264,11 +264,24 @@ def drag_acceleration(vx, vy, vz, wx, wy, wz, sphi, cphi, sth, cth, spsi, cpsi, 
 CRAZYFLIE_SIM_DT = 0.005  # s
 
 
+# The paper's physics step (docs/paper_notes.md, "Integration": halving it moves APF + PD by less than 1 cm).
+PAPER_SIM_DT = 0.02  # s
+
+
 def airframe_defaults(name: str, rotors: RotorParams = CRAZYFLIE) -> dict:
-    """What a rotor-level airframe ``name`` brings where the config leaves the paper's defaults:
-    ``quad``, ``sim_dt``, and ``gains`` and ``limits`` as functions of the (resolved) quad."""
+    """What airframe ``name`` brings where the config leaves a vehicle field at None: ``quad``,
+    ``sim_dt``, and ``gains`` and ``limits`` as functions of the (resolved) quad. The paper's are
+    its own parameters, gains and limits whatever the quad; a rotor-level airframe's gains and
+    limits are placed and sized for the quad flown (:func:`crazyflie_gains`)."""
+    if name == "paper":
+        return {
+            "quad": QuadParams(),
+            "gains": lambda quad: Gains(),
+            "limits": lambda quad: Limits(),
+            "sim_dt": PAPER_SIM_DT,
+        }
     if name != "crazyflie":
-        raise ValueError(f"airframe {name!r} has no defaults of its own; valid: 'crazyflie'")
+        raise ValueError(f"airframe {name!r} has no defaults; valid: {list(AIRFRAMES)}")
     return {
         "quad": CRAZYFLIE_QUAD,
         "gains": lambda quad: crazyflie_gains(quad, rotors),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,21 +78,23 @@ class FormationConfig:
     residual_safety: bool = True  # apf_residual: keep the APF setpoint where the corrected one is not clear
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
-    sim_dt: float = 0.02  # s, RK4 step of the physics
+    # The vehicle's fields below, quad, gains, limits and sim_dt, left at None take the airframe's
+    # own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.005 s); a mapping
+    # replaces those fields of the airframe's own; a value given is flown as given.
+    sim_dt: float = None  # type: ignore[assignment]  # s, RK4 step of the physics
     ctrl_dt: float | None = None  # s, agent step; default: the action type's default_ctrl_dt
     episode_seconds: float = 35.0
     success_tolerance: float = 0.1  # m, final formation error that counts as formed
     slot_assignment: str = "fixed"  # "fixed" (quad i flies to slot i) or "hungarian" (matched at reset)
     bounds: Bounds = None  # type: ignore[assignment]  # None: derived from the layout (derived_bounds)
     reward: RewardWeights = field(default_factory=RewardWeights)
-    quad: QuadParams = field(default_factory=QuadParams)
-    gains: Gains = field(default_factory=Gains)
-    limits: Limits = field(default_factory=Limits)
+    quad: QuadParams = None  # type: ignore[assignment]
+    gains: Gains = None  # type: ignore[assignment]
+    limits: Limits = None  # type: ignore[assignment]
     apf: APFParams = field(default_factory=APFParams)
     sensing: SensingNoise = field(default_factory=SensingNoise)  # noise, bias, latency (formation_env.sensing)
     # The vehicle (formation_env.airframes): "paper" (default) or "crazyflie", a rotor-level
-    # airframe with the rotor parameters ``rotors``. For a rotor-level airframe, quad, gains, limits
-    # and sim_dt left at the paper's defaults take the airframe's own (airframes.airframe_defaults).
+    # airframe with the rotor parameters ``rotors``.
     airframe: str = "paper"
     rotors: RotorParams = field(default_factory=RotorParams)
     wind: WindParams = field(default_factory=WindParams)  # off by default; needs a rotor-level airframe
@@ -207,18 +209,26 @@ _NESTED = (
     ("wind", WindParams),
     ("randomisation", VehicleRandomisation),
 )
+# The vehicle's nested fields that take the airframe's own where left at None (_vehicle_fields).
+_VEHICLE = {"quad": QuadParams, "gains": Gains, "limits": Limits}
 
 
-def _nested(key: str, cls: type, value: Any) -> Any:
-    """A nested settings object from itself or a mapping of its fields; errors name ``key``."""
-    if isinstance(value, cls):
-        return value
+def _known(key: str, cls: type, value: Any) -> Mapping:
+    """``value``, a mapping of fields of ``cls``, or a ConfigTypeError naming ``key``."""
     names = [f.name for f in dataclasses.fields(cls)]
     if not isinstance(value, Mapping):
         raise ConfigTypeError(f"{key} must be a {cls.__name__} or a mapping of its fields {names}, got {value!r}")
     bad = sorted(set(value) - set(names), key=str)
     if bad:
         raise ConfigTypeError(f"unknown {key} key(s) {bad}; valid: {names}")
+    return value
+
+
+def _nested(key: str, cls: type, value: Any) -> Any:
+    """A nested settings object from itself or a mapping of its fields; errors name ``key``."""
+    if isinstance(value, cls):
+        return value
+    value = _known(key, cls, value)
     try:
         return cls(**value)
     except ConfigError as e:
@@ -242,7 +252,6 @@ def _check_fields(c: FormationConfig) -> None:
         put(name, V.positive(name, getattr(c, name)))
     for name in ("start_offset", "start_noise"):
         put(name, V.non_negative(name, getattr(c, name)))
-    put("sim_dt", V.positive("sim_dt", c.sim_dt, V.MAX_SIM_DT))
     put("episode_seconds", V.positive("episode_seconds", c.episode_seconds))
     if c.ctrl_dt is not None:
         put("ctrl_dt", V.positive("ctrl_dt", c.ctrl_dt))
@@ -288,15 +297,29 @@ def _check_fields(c: FormationConfig) -> None:
         wp = V.real_array("leader_path", c.leader_path, 2, what="a preset name, a LeaderPath or (x, y) waypoints")
         put("leader_path", tuple(map(tuple, wp.tolist())))
     for key, cls in _NESTED:
-        if key != "bounds" or c.bounds is not None:  # None: derived in _check_consistency
+        if key not in _VEHICLE and (key != "bounds" or c.bounds is not None):  # None: derived later
             put(key, _nested(key, cls, getattr(c, key)))
     V.choice("airframe", c.airframe, list(AIRFRAMES))
-    if c.rotor_level:  # what was left at the paper's defaults becomes the airframe's own
-        own = airframe_defaults(c.airframe, c.rotors)
-        paper = {"quad": QuadParams(), "gains": Gains(), "limits": Limits(), "sim_dt": 0.02}
-        for name, default in paper.items():  # quad first: the gains and limits are the quad's
-            if getattr(c, name) == default:
-                put(name, own[name](c.quad) if callable(own[name]) else own[name])
+    _vehicle_fields(c, put)
+
+
+def _vehicle_fields(c: FormationConfig, put: Callable[[str, Any], None]) -> None:
+    """quad, gains and limits (in this order: the gains and limits are the quad's) and sim_dt:
+    None takes the airframe's own, a mapping replaces those fields of it, a value is as given."""
+    own = airframe_defaults(c.airframe, c.rotors)
+    for name in _VEHICLE:
+        value = getattr(c, name)
+        if value is None or isinstance(value, Mapping):
+            try:
+                base = own[name](c.quad) if callable(own[name]) else own[name]
+            except ConfigError as e:
+                raise type(e)(
+                    f"{name}: airframe {c.airframe!r} sizes its own for the quad flown, and for quad={c.quad} "
+                    f"they fail: {e}; valid: a quad that airframe can lift, or {name} given"
+                ) from None
+            value = base if value is None else {**dataclasses.asdict(base), **_known(name, _VEHICLE[name], value)}
+        put(name, _nested(name, _VEHICLE[name], value))
+    put("sim_dt", own["sim_dt"] if c.sim_dt is None else V.positive("sim_dt", c.sim_dt, V.MAX_SIM_DT))
 
 
 def _check_consistency(c: FormationConfig) -> None:
@@ -534,8 +557,8 @@ def from_dict(values: Mapping[str, Any]) -> FormationConfig:
     if unknown:
         raise ConfigTypeError(f"unknown config key(s) {unknown}; valid keys: {sorted(valid)}")
     v = dict(values)
-    for key, cls in _NESTED:
-        if isinstance(v.get(key), Mapping):
+    for key, cls in _NESTED:  # the vehicle's mappings go over the airframe's own (_vehicle_fields)
+        if key not in _VEHICLE and isinstance(v.get(key), Mapping):
             v[key] = _nested(key, cls, v[key])
     return FormationConfig(**v)
 

@@ -2,14 +2,20 @@
 wind on (same seed same bits, a batch equals single environments, serial equals threaded), the
 physics step's convergence, the global state, and the paper's airframe untouched."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import formation_env
 from baselines import APFPDPolicy
-from baselines.evaluate import run_episodes
+from baselines.evaluate import config_for, run_episodes
+from baselines.reference_scores import SHIPPED_MODEL
+from baselines.sb3_policy import load_meta
 from formation_env import airframes as AF
+from formation_env.control import Gains
 from formation_env.core import FormationCore
+from formation_env.dynamics import QuadParams
 from formation_env.validation import ConfigError
 
 
@@ -29,6 +35,32 @@ def test_crazyflie_takes_its_own_parameters_where_the_config_leaves_the_papers()
     )
     assert own.sim_dt == 0.0025 and own.quad.mass == 0.035
     assert own.gains == AF.crazyflie_gains(own.quad) and own.limits == AF.crazyflie_limits(own.quad)
+
+
+def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
+    # Given explicitly, the paper's own step is the Crazyflie's step (it used to become 5 ms).
+    assert formation_env.make_config("cf_paper", sim_dt=AF.PAPER_SIM_DT).sim_dt == AF.PAPER_SIM_DT
+    paper_gains = formation_env.make_config("cf_paper", gains=Gains())
+    assert paper_gains.gains == Gains() and paper_gains.limits == AF.CRAZYFLIE_LIMITS
+    # A mapping replaces those fields of the airframe's own, and the rest stay the airframe's.
+    heavier = formation_env.make_config("cf_paper", quad={"mass": 0.04}, gains={"kp_x": 2.0})
+    assert heavier.quad == dataclasses.replace(AF.CRAZYFLIE_QUAD, mass=0.04)
+    assert heavier.gains == dataclasses.replace(AF.crazyflie_gains(heavier.quad), kp_x=2.0)
+    assert formation_env.make_config("paper_obstacle", quad={"mass": 0.6}).quad == QuadParams(mass=0.6)
+    # The paper's quadrotor on the Crazyflie's rotors cannot hover: said, not replaced.
+    with pytest.raises(
+        ConfigError, match=r"limits: airframe 'crazyflie' sizes its own .* thrust_to_weight must exceed 1"
+    ):
+        formation_env.make_config("cf_paper", quad=QuadParams())
+
+
+def test_a_saved_model_does_not_bring_its_physics_step():
+    # The shipped models' JSONs record the paper's 0.02 s; the Crazyflie scenario keeps its 5 ms.
+    model = SHIPPED_MODEL
+    assert load_meta(model)["env"]["sim_dt"] == AF.PAPER_SIM_DT
+    cfg = config_for(model, "cf_forest_strong_wind")
+    assert cfg.sim_dt == AF.CRAZYFLIE_SIM_DT and cfg.action_type == "apf_residual" and cfg.num_neighbors == 2
+    assert config_for(model, "cf_paper", sim_dt=0.01).sim_dt == 0.01
 
 
 @pytest.mark.parametrize(
