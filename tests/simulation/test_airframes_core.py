@@ -40,8 +40,9 @@ def test_crazyflie_takes_its_own_parameters_where_the_config_leaves_the_papers()
 def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
     # Given explicitly, the paper's own step is the Crazyflie's step (it used to become 5 ms).
     assert formation_env.make_config("cf_paper", sim_dt=AF.PAPER_SIM_DT).sim_dt == AF.PAPER_SIM_DT
-    paper_gains = formation_env.make_config("cf_paper", gains=Gains())
-    assert paper_gains.gains == Gains() and paper_gains.limits == AF.CRAZYFLIE_LIMITS
+    # The paper's gains, given, are the paper's (stiff for the Crazyflie's inertia: refused).
+    with pytest.raises(ConfigError, match=r"gains kp_phi=2.2016, kd_phi=0.24768 .* diverge at sim_dt=0.005 s"):
+        formation_env.make_config("cf_paper", gains=Gains())
     # A mapping replaces those fields of the airframe's own, and the rest stay the airframe's.
     heavier = formation_env.make_config("cf_paper", quad={"mass": 0.04}, gains={"kp_x": 2.0})
     assert heavier.quad == dataclasses.replace(AF.CRAZYFLIE_QUAD, mass=0.04)
@@ -49,7 +50,7 @@ def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
     assert formation_env.make_config("paper_obstacle", quad={"mass": 0.6}).quad == QuadParams(mass=0.6)
     # The paper's quadrotor on the Crazyflie's rotors cannot hover: said, not replaced.
     with pytest.raises(
-        ConfigError, match=r"limits: airframe 'crazyflie' sizes its own .* thrust_to_weight must exceed 1"
+        ConfigError, match=r"limits: airframe 'crazyflie' sizes its own .*thrust_to_weight must exceed 1"
     ):
         formation_env.make_config("cf_paper", quad=QuadParams())
 
