@@ -278,6 +278,8 @@ FEATURES = {
     "crazyflie + gusts": {"airframe": "crazyflie", "wind": {"gust_amplitude": 2.0, "gust_rate": 0.1}},
     "crazyflie + all wind": {"airframe": "crazyflie", "wind": STRONG},
     "crazyflie + all wind, rotor_speed": {"airframe": "crazyflie", "wind": STRONG, "action_type": "rotor_speed"},
+    # 50 ms of observation delay within the 0.1 s agent step: the states of 10 physics steps ago sensed
+    "crazyflie + observation delay within the step": {"airframe": "crazyflie", "sensing": {"observation_substeps": 10}},
     # cf_forest_randomised's vehicle ranges, still air (formation_env.randomisation)
     "crazyflie + vehicle randomisation": {
         "airframe": "crazyflie",

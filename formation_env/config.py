@@ -341,6 +341,12 @@ def _check_consistency(c: FormationConfig) -> None:
         raise ConfigError(
             f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most {V.MAX_SUBSTEPS}"
         )
+    if c.sensing.observation_substeps >= c.substeps:
+        raise ConfigError(
+            f"sensing.observation_substeps={c.sensing.observation_substeps} physics steps must be fewer than an "
+            f"agent step's (ctrl_dt / sim_dt = {c.substeps}); valid: 0 to {c.substeps - 1}, and whole agent steps "
+            "more as observation_latency"
+        )
     if c.max_steps < 1:
         raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step (ctrl_dt {dt} s)")
     if c.max_steps > V.MAX_EPISODE_STEPS:

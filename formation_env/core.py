@@ -126,6 +126,16 @@ class FormationCore:
         self.alive = np.zeros((b, n), dtype=bool)
         self.steps = np.zeros(b, dtype=np.int64)
         self._leader_table = self.leader(np.arange(self.max_steps + 1) * self.dt)
+        # An observation delayed by r < substeps physics steps within the agent step (sensing's
+        # observation_substeps): the integrator writes the states after substeps - r of them
+        # aside, and they are sensed with the leader as it was then.
+        r = c.sensing.observation_substeps
+        self._delayed = (np.zeros((b * n, STATE_DIM)), c.substeps - r - 1) if r else None
+        self._leader_delayed = (
+            self.leader(np.maximum(np.arange(self.max_steps + 1) * c.substeps - r, 0) * c.sim_dt)
+            if r
+            else self._leader_table
+        )
         # The first agent step at which the leader has reached its destination (never, for a closed path).
         d = self.path.duration
         goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
@@ -339,6 +349,8 @@ class FormationCore:
         flat_active = active.reshape(-1)
         state = self.state.reshape(b * n, STATE_DIM)
         world = self._world
+        if self._delayed is not None:  # agents that do not fly are seen where they are
+            np.copyto(self._delayed[0], state)
         if self.rotor_level is None:
             min_clear, min_z = kernels.advance(
                 state,
@@ -351,6 +363,7 @@ class FormationCore:
                 c.substeps,
                 self._min_clearance,
                 self._min_z,
+                self._delayed,
             )
         else:
             min_clear, min_z = self.rotor_level.advance(
@@ -362,6 +375,7 @@ class FormationCore:
                 self._vehicle,
                 self._min_clearance,
                 self._min_z,
+                self._delayed,
             )
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
@@ -380,6 +394,10 @@ class FormationCore:
             self._nearest,
         )
         obs = out.obs.reshape(b, n, -1)
+        if self._delayed is not None:  # what the sensors saw observation_substeps physics steps ago
+            then = Formation(self._leader_delayed[self.steps], self._offsets_xy)
+            obs = kernels.sense(self._delayed[0], flat_active, then, world, self._sensor, self._nearest)[0]
+            obs = obs.reshape(b, n, -1)
         if self._sensing is not None:  # noise, bias, and the observation of observation_latency steps ago
             obs = self._sensing.observe(obs, active)
         self.action.observed(obs, self._action_cache, slice(None), c)

@@ -122,16 +122,18 @@ class RotorLevel:
         vehicle: Vehicle,
         min_clearance: NDArray,
         min_z: NDArray,
+        capture: tuple[NDArray, int] | None = None,
     ):
         """One agent step of every environment: the wind over its substeps, then the rotor-level
-        integrator (``state`` (B N, 12) and the rotor speeds advanced in place)."""
+        integrator (``state`` (B N, 12) and the rotor speeds advanced in place; ``capture`` as
+        for :func:`formation_env.kernels.advance`)."""
         c = self.config
         if self.wind_on:
             wind_step(self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind)
         b, n = self.speeds.shape[:2]
         rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), self.wind, self.physics)
         return kernels.advance_rotors(
-            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, c.substeps, min_clearance, min_z
+            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, c.substeps, min_clearance, min_z, capture
         )
 
     def current_wind(self) -> NDArray[np.float64]:

@@ -20,13 +20,15 @@ drawn for every entry (every neighbour and obstacle slot its own). Presence flag
 the slot velocity (the virtual leader's, a broadcast command) and the ``apf_residual`` guidance
 entries (computed from the perturbed observation) are not perturbed.
 
-Latency: the observation handed out at agent step ``t`` is the one formed (and perturbed) at
-step ``t - k_obs``; the action applied in step ``t`` is the one given at ``t - k_act``. Until an
-episode has that many steps, the reset's observation is repeated and the applied action is the
-hold (``position``: stay; ``thrust_torque``: hover thrust, zero torques). Both are counted in
-agent steps, each ``ctrl_dt / sim_dt`` whole physics steps: observations are formed once per
-agent step (the compiled assess pass shares its scan with the contact tests), and the
-integrator holds one command over the agent step, so a finer delay has nothing to deliver.
+Latency: the observation handed out at agent step ``t`` is the one formed (and perturbed) from
+the state at physics step ``t S - d``, ``S = ctrl_dt / sim_dt`` the physics steps of an agent
+step and ``d = k_obs S + r`` (``observation_latency`` agent steps and ``observation_substeps``
+physics steps, ``0 <= r < S``): for ``r > 0`` the integrator writes the states after ``S - r``
+substeps aside and the core senses them (:mod:`formation_env.core`), and the ring here delays
+them ``k_obs`` agent steps. The action applied in step ``t`` is the one given at ``t - k_act``,
+whole agent steps (the integrator holds one command over the agent step). Until an episode has
+that many steps, the reset's observation is repeated and the applied action is the hold
+(``position``: stay; ``thrust_torque``: hover thrust, zero torques).
 
 Per episode, each quantity's two standard deviations are scaled by a factor drawn uniformly
 from ``level_range`` (part 5 of the domain randomisation), reported by
@@ -110,6 +112,7 @@ class SensingNoise:
     obstacle_radius_bias: float = 0.0
     bias_time: float = 100.0  # s, the bias's correlation time tau
     observation_latency: int = 0  # agent steps
+    observation_substeps: int = 0  # physics steps more, fewer than an agent step's (ctrl_dt / sim_dt)
     action_latency: int = 0  # agent steps
     level_range: tuple[float, float] = (1.0, 1.0)  # per-episode factor of every standard deviation
 
@@ -126,6 +129,17 @@ class SensingNoise:
                     f"SensingNoise.{key}", getattr(self, key), 0, MAX_LATENCY, what=f"agent steps in [0, {MAX_LATENCY}]"
                 ),
             )
+        object.__setattr__(
+            self,
+            "observation_substeps",
+            V.integer(
+                "SensingNoise.observation_substeps",
+                self.observation_substeps,
+                0,
+                V.MAX_SUBSTEPS - 1,
+                what="physics steps, fewer than an agent step's (ctrl_dt / sim_dt)",
+            ),
+        )
         lo_hi = V.pair(
             "SensingNoise.level_range", self.level_range, 0.0, what="a (low, high) pair with 0 <= low <= high"
         )
@@ -156,7 +170,7 @@ class SensingNoise:
     @property
     def active(self) -> bool:
         """Whether the observation or the action differs from the exact, immediate one."""
-        return self.noisy or self.observation_latency > 0 or self.action_latency > 0
+        return self.noisy or self.observation_latency > 0 or self.observation_substeps > 0 or self.action_latency > 0
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -212,7 +212,16 @@ def _command(actions, i, mode, scale, offset, state):
     return (actions[i, 0], actions[i, 1], actions[i, 2], actions[i, 3], 0.0, 0.0, 0.0)
 
 
-def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_clearance, min_z):
+@inline
+def _capture(W, m, B, live, lo, capture):
+    """The block's rigid-body states (its first 12 rows) into ``capture``, each agent its row."""
+    for k in range(m):
+        i = live[lo + k]
+        for j in range(STATE_DIM):
+            capture[i, j] = W[j * B + k]
+
+
+def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_clearance, min_z, capture, capture_after):
     """Advance every live agent by ``substeps`` RK4 steps of ``dt``, in place.
 
     ``state`` (n, 12); ``actions`` (n, A) mapped to commands by ``command`` (a
@@ -221,7 +230,9 @@ def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_cl
     :class:`~formation_env.kernels.records.World`; ``vehicle`` a
     :class:`~formation_env.kernels.records.Vehicle`. Writes the smallest horizontal surface
     clearance to any obstacle and the lowest altitude seen at the ends of the substeps into
-    ``min_clearance`` and ``min_z`` (n,), inf for agents not live.
+    ``min_clearance`` and ``min_z`` (n,), inf for agents not live. With ``capture_after`` in
+    ``[0, substeps - 1)``, the live agents' states after that many substeps and one are also
+    written to ``capture`` (n, 12) (the state an observation delayed within the step sees).
     """
     min_clearance[:] = np.inf
     min_z[:] = np.inf
@@ -249,8 +260,10 @@ def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_cl
             c = _command(actions, i, mode, scale, offset, state)
             for j in range(7):
                 W[(12 + j) * B + k] = c[j]
-        for _ in range(substeps):
+        for step in range(substeps):
             _rk4_block(W, m, closed, Kt, Lt, Pt, dt)
+            if step == capture_after:
+                _capture(W, m, B, live, lo, capture)
             for k in range(m):
                 env = live[lo + k] // agents_per_env
                 for j in range(m_obs):
@@ -284,21 +297,26 @@ _advance_serial_entry, _advance_threaded_entry = flat_entries(
     "substeps",
     "min_clearance",
     "min_z",
+    "capture",
+    "capture_after",
     namespace=globals(),
     allocates=True,
 )
+_NO_CAPTURE = np.zeros((0, STATE_DIM))
 
 
-def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None):
+def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None, capture=None):
     """Advance the agents where ``alive`` (n,) holds (the others are left as they are), through
     the serial or the threaded loop; returns ``(min_clearance, min_z)``, each (n,), inf for the
-    agents left alone: new arrays, or the ones given."""
+    agents left alone: new arrays, or the ones given. ``capture``: None, or ``(array, after)``
+    to have the live agents' states after ``after + 1`` substeps written to ``array`` (n, 12)."""
     n = state.shape[0]
     min_clearance = np.empty(n) if min_clearance is None else min_clearance
     min_z = np.empty(n) if min_z is None else min_z
     live = np.flatnonzero(alive)  # only the live agents fill the blocks
+    into, after = (_NO_CAPTURE, -1) if capture is None else capture
     pick(_advance_serial_entry, _advance_threaded_entry, live.shape[0])(
-        state, actions, *command, live, *world, *vehicle, dt, substeps, min_clearance, min_z
+        state, actions, *command, live, *world, *vehicle, dt, substeps, min_clearance, min_z, into, after
     )
     return min_clearance, min_z
 
@@ -453,7 +471,22 @@ def _rotor_command(actions, i, mode, scale, offset, state, R):
 
 
 def _advance_rotors(
-    state, speeds, wind, physics, actions, command, live, world, vehicle, rotor, dt, substeps, min_clearance, min_z
+    state,
+    speeds,
+    wind,
+    physics,
+    actions,
+    command,
+    live,
+    world,
+    vehicle,
+    rotor,
+    dt,
+    substeps,
+    min_clearance,
+    min_z,
+    capture,
+    capture_after,
 ):
     """:func:`_advance` for a rotor-level airframe: ``speeds`` (n, 4) rad/s advanced beside
     ``state``; ``wind`` (Bw, Sw, 3) m/s; ``physics`` (n, PHYS_ROWS) each agent's physical
@@ -497,6 +530,8 @@ def _advance_rotors(
                 for j in range(3):
                     W[(23 + j) * B + k] = wind[e, ws, j]
             _rk4_rotor_block(W, m, closed, Kt, Lt, Pt, Rt, dt)
+            if step == capture_after:
+                _capture(W, m, B, live, lo, capture)
             for k in range(m):
                 env = live[lo + k] // agents_per_env
                 for j in range(m_obs):
@@ -536,13 +571,15 @@ _advance_rotors_serial_entry, _advance_rotors_threaded_entry = flat_entries(
     "substeps",
     "min_clearance",
     "min_z",
+    "capture",
+    "capture_after",
     namespace=globals(),
     allocates=True,
 )
 
 
 def advance_rotors(
-    state, rotors, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None
+    state, rotors, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None, capture=None
 ):
     """:func:`advance` for a rotor-level airframe: ``rotors`` a
     :class:`~formation_env.kernels.records.Rotors` (its ``speeds`` advanced in place)."""
@@ -550,6 +587,7 @@ def advance_rotors(
     min_clearance = np.empty(n) if min_clearance is None else min_clearance
     min_z = np.empty(n) if min_z is None else min_z
     live = np.flatnonzero(alive)
+    into, after = (_NO_CAPTURE, -1) if capture is None else capture
     pick(_advance_rotors_serial_entry, _advance_rotors_threaded_entry, live.shape[0])(
         state,
         rotors.speeds,
@@ -565,5 +603,7 @@ def advance_rotors(
         substeps,
         min_clearance,
         min_z,
+        into,
+        after,
     )
     return min_clearance, min_z

@@ -257,6 +257,38 @@ def test_observation_latency_is_exactly_k_agent_steps(noise):
         assert np.array_equal(lat.state, ref.state)
 
 
+@pytest.mark.parametrize("scenario", ["paper_obstacle", "cf_paper"])
+@pytest.mark.parametrize("agent_steps,substeps", [(0, 2), (1, 3), (2, 1)])
+def test_observation_delay_within_an_agent_step_is_exactly_d_physics_steps(scenario, agent_steps, substeps):
+    # The twin's agent step is one physics step, so it observes the truth at every physics step;
+    # under thrust_torque's zero-order hold, five of its steps fly one of the delayed core's.
+    sensing = dict(observation_latency=agent_steps, observation_substeps=substeps)
+    base = make_config(scenario, action_type="thrust_torque")
+    s = 5
+    delayed = FormationCore(
+        make_config(scenario, action_type="thrust_torque", ctrl_dt=s * base.sim_dt, sensing=sensing), 2
+    )
+    twin = FormationCore(make_config(scenario, action_type="thrust_torque", ctrl_dt=base.sim_dt), 2)
+    assert delayed.config.substeps == s and twin.config.substeps == 1
+    first = delayed.reset(seeds=[3, 4])
+    truth = [twin.reset(seeds=[3, 4])]  # truth[j]: the observation of physics step j
+    c = delayed.config
+    hold = hold_action(
+        delayed._command, c.quad.mass, c.quad.g, 4, hover_speed=c.rotors.hover_speed(c.quad) if c.rotor_level else 0.0
+    )
+    rng = np.random.default_rng(5)
+    d = agent_steps * s + substeps
+    for t in range(1, 9):
+        a = hold + rng.uniform(-0.02, 0.02, (2, 3, 4))
+        got = delayed.step(a).obs
+        for _ in range(s):
+            truth.append(twin.step(a).obs)
+        assert np.array_equal(delayed.state, twin.state), t
+        want = truth[t * s - d] if t * s >= d else first
+        assert np.array_equal(got, want), (t, d)
+        assert not np.array_equal(got, truth[t * s])  # the delay shows
+
+
 @pytest.mark.parametrize(
     "action_type,scenario",
     [("position", "paper_obstacle"), ("thrust_torque", "paper_obstacle"), ("rotor_speed", "cf_paper")],
@@ -296,7 +328,8 @@ def _rollout(core, seeds, steps=25):
 
 @pytest.mark.parametrize("action_type", ["position", "apf_residual"])
 def test_same_seed_same_bits_and_batch_equals_single_with_noise_on(action_type):
-    over = dict(action_type=action_type, sensing=dict(make_config("forest_noisy").sensing.as_dict(), action_latency=1))
+    sensing = dict(make_config("forest_noisy").sensing.as_dict(), action_latency=1, observation_substeps=2)
+    over = dict(action_type=action_type, sensing=sensing)
     cfg = make_config("forest_noisy", **over)
     seeds = [5, 6, 7]
     a = _rollout(FormationCore(cfg, 3), seeds)
@@ -370,6 +403,11 @@ def test_levels_drawn_per_episode_within_range_and_reported():
         (dict(bias_time=0.0), r"SensingNoise.bias_time must be a finite number in \(0, 1e\+06\], got 0.0"),
         (dict(observation_latency=1.5), "SensingNoise.observation_latency must be agent steps"),
         (dict(action_latency=-1), "SensingNoise.action_latency must be agent steps in"),
+        (dict(observation_substeps=-1), "SensingNoise.observation_substeps must be physics steps"),
+        (
+            dict(observation_substeps=5),
+            r"observation_substeps=5 physics steps must be fewer than .* = 5\); valid: 0 to 4",
+        ),
         (dict(level_range=(2.0, 1.0)), "level_range must have low <= high"),
         (dict(level_range=(-1.0, 1.0)), "level_range"),
         (dict(colour=1.0), "unknown sensing key"),
