@@ -67,6 +67,7 @@ class RotorLevel:
         self.vehicle_factors = np.ones((len(VEHICLE_FACTORS), b, n))
         self.wind_factors = np.ones((len(WIND_FACTORS), b))
         self._vehicle_draw = FactorDraw(self.ranges, VEHICLE_FACTORS)
+        self._vehicle_drawn, self._wind_drawn = self.ranges.vehicle_on, self.ranges.wind_on  # once, not per reset
         self._wind_draw = FactorDraw(self.ranges, WIND_FACTORS)
         # Which factor scales each physical row (the last: none), for an environment's rows at once.
         self._nominal_rows = physics_rows(self._quad, self.params, 1)[0]
@@ -90,13 +91,13 @@ class RotorLevel:
         the compiled draws, with randomisation its level, the turbulence's stationary start, no
         gust), with randomisation its quadrotors' factors; its rotors at the nominal hover speed.
         Nothing is drawn for what is not randomised."""
-        c, r = self.config, self.ranges
+        c = self.config
         self.speeds[e] = self.hover_speed
         if self.wind_on:
             self._key[e] = rng.integers(0, 2**64 - 1, dtype=np.uint64, endpoint=True)
             self._counter[e] = 0
             wind = c.wind
-            if r.wind_on:
+            if self._wind_drawn:
                 self.wind_factors[:, e] = self._wind_draw.draw(1, rng, np.empty((len(WIND_FACTORS), 1)))[:, 0]
                 wind = scaled_wind(wind, *self.wind_factors[:, e])
                 self._coef[e] = model_coefficients(wind, c.altitude, c.sim_dt)
@@ -104,7 +105,7 @@ class RotorLevel:
             self._state[e] = stationary_start(wind, c.altitude, rng)
             self._gust[e] = (np.inf, 0.0, 0.0)
             self.wind[e] = 0.0
-        if r.vehicle_on:
+        if self._vehicle_drawn:
             n = self.speeds.shape[1]
             f = self._factors
             self._vehicle_draw.draw(n, rng, f[:-1])
