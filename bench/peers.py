@@ -381,7 +381,7 @@ def profile(num_envs, steps=30):
 
     def integrate(command, actions, w, dt, substeps, wind):
         state, speeds = state0.copy(), speeds0.copy()
-        rotors = Rotors(rl.params, speeds, wind)
+        rotors = Rotors(rl.params, speeds, wind, rl.physics)
         c0 = time.process_time()
         kernels.advance_rotors(state, rotors, actions, command, alive, w, core._vehicle, dt, substeps)
         return time.process_time() - c0

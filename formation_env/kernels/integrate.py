@@ -213,6 +213,61 @@ def _command(actions, i, mode, scale, offset, state):
 
 
 @inline
+def _track(Q, slot, W, m, B, low):
+    """The block's horizontal positions into ``Q``'s ``slot`` (0: the start, s: after substep s),
+    and each agent's lowest altitude so far into ``low``."""
+    for k in range(m):
+        Q[2 * slot * B + k] = W[k]
+        Q[(2 * slot + 1) * B + k] = W[B + k]
+        if slot > 0 and W[2 * B + k] < low[k]:
+            low[k] = W[2 * B + k]
+
+
+@inline
+def _clearance(Q, m, B, substeps, live, lo, agents_per_env, obstacles, obstacle_mask, quad_radius, D0, clear):
+    """Each agent's smallest surface clearance at the ends of the substeps, over the obstacles that
+    can hold it, into ``clear``: the same numbers as every obstacle at every substep, fewer of them.
+
+    With ``reach`` the farthest the agent got from its start and ``d0`` an obstacle's clearance at
+    the start, that obstacle's clearance stays within ``d0 +- reach`` (the triangle inequality),
+    so one whose ``d0 - reach`` exceeds the least ``d0 + reach`` is beaten at every substep: its
+    distances are never the smallest, and leaving them out changes no bit of the minimum.
+    """
+    m_obs = obstacles.shape[1]
+    for k in range(m):
+        env = live[lo + k] // agents_per_env
+        x0 = Q[k]
+        y0 = Q[B + k]
+        reach = 0.0
+        for s in range(1, substeps + 1):
+            dx = Q[2 * s * B + k] - x0
+            dy = Q[(2 * s + 1) * B + k] - y0
+            h = np.sqrt(dx * dx + dy * dy)
+            if h > reach:
+                reach = h
+        bound = np.inf
+        for j in range(m_obs):
+            if obstacle_mask[env, j]:
+                dx = x0 - obstacles[env, j, 0]
+                dy = y0 - obstacles[env, j, 1]
+                D0[j] = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
+                if D0[j] + reach < bound:
+                    bound = D0[j] + reach
+        # Far above the rounding of d0 and reach (a few ulps of the distances involved).
+        bound += 1e-9 * (1.0 + abs(bound) + reach)
+        best = np.inf
+        for j in range(m_obs):
+            if obstacle_mask[env, j] and D0[j] - reach <= bound:
+                for s in range(1, substeps + 1):
+                    dx = Q[2 * s * B + k] - obstacles[env, j, 0]
+                    dy = Q[(2 * s + 1) * B + k] - obstacles[env, j, 1]
+                    d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
+                    if d < best:
+                        best = d
+        clear[k] = best
+
+
+@inline
 def _capture(W, m, B, live, lo, capture):
     """The block's rigid-body states (its first 12 rows) into ``capture``, each agent its row."""
     for k in range(m):
@@ -251,6 +306,8 @@ def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_cl
         lo = blk * B
         m = min(B, n - lo)
         W = np.empty(_ROWS * B)
+        Q = np.empty(2 * (substeps + 1) * B)  # each agent's x, y at the start and after each substep
+        D0 = np.empty(m_obs)
         clear = np.full(B, np.inf)
         low = np.full(B, np.inf)
         for k in range(m):
@@ -260,21 +317,13 @@ def _advance(state, actions, command, live, world, vehicle, dt, substeps, min_cl
             c = _command(actions, i, mode, scale, offset, state)
             for j in range(7):
                 W[(12 + j) * B + k] = c[j]
+        _track(Q, 0, W, m, B, low)
         for step in range(substeps):
             _rk4_block(W, m, closed, Kt, Lt, Pt, dt)
             if step == capture_after:
                 _capture(W, m, B, live, lo, capture)
-            for k in range(m):
-                env = live[lo + k] // agents_per_env
-                for j in range(m_obs):
-                    if obstacle_mask[env, j]:
-                        dx = W[k] - obstacles[env, j, 0]
-                        dy = W[B + k] - obstacles[env, j, 1]
-                        d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
-                        if d < clear[k]:
-                            clear[k] = d
-                if W[2 * B + k] < low[k]:
-                    low[k] = W[2 * B + k]
+            _track(Q, step + 1, W, m, B, low)
+        _clearance(Q, m, B, substeps, live, lo, agents_per_env, obstacles, obstacle_mask, quad_radius, D0, clear)
         for k in range(m):
             i = live[lo + k]
             for j in range(12):
@@ -510,6 +559,8 @@ def _advance_rotors(
         lo = blk * B
         m = min(B, n - lo)
         W = np.empty(_ROWS_ROTOR * B)
+        Q = np.empty(2 * (substeps + 1) * B)  # each agent's x, y at the start and after each substep
+        D0 = np.empty(m_obs)
         clear = np.full(B, np.inf)
         low = np.full(B, np.inf)
         for k in range(m):
@@ -523,6 +574,7 @@ def _advance_rotors(
             c = _rotor_command(actions, i, mode, scale, offset, state, Rt)
             for j in range(7):
                 W[(16 + j) * B + k] = c[j]
+        _track(Q, 0, W, m, B, low)
         for step in range(substeps):
             ws = step if per_step else 0
             for k in range(m):
@@ -532,17 +584,8 @@ def _advance_rotors(
             _rk4_rotor_block(W, m, closed, Kt, Lt, Pt, Rt, dt)
             if step == capture_after:
                 _capture(W, m, B, live, lo, capture)
-            for k in range(m):
-                env = live[lo + k] // agents_per_env
-                for j in range(m_obs):
-                    if obstacle_mask[env, j]:
-                        dx = W[k] - obstacles[env, j, 0]
-                        dy = W[B + k] - obstacles[env, j, 1]
-                        d = np.sqrt(dx * dx + dy * dy) - obstacles[env, j, 2] - quad_radius
-                        if d < clear[k]:
-                            clear[k] = d
-                if W[2 * B + k] < low[k]:
-                    low[k] = W[2 * B + k]
+            _track(Q, step + 1, W, m, B, low)
+        _clearance(Q, m, B, substeps, live, lo, agents_per_env, obstacles, obstacle_mask, quad_radius, D0, clear)
         for k in range(m):
             i = live[lo + k]
             for j in range(12):

@@ -1,6 +1,7 @@
 """The compiled kernels: every agent advanced as if alone, serial and threaded loops alike, records in and out."""
 
 import numpy as np
+import pytest
 
 from formation_env import dynamics as D
 from formation_env import kernels
@@ -93,3 +94,60 @@ def test_assess_threaded_equals_serial_in_every_output():
         assert all(np.array_equal(serial, t, equal_nan=True) for t in threaded)
     goal_time = results[1][5]
     assert np.isinf(goal_time[1]) and np.all(goal_time[[0, *range(2, b)]] == core._rules.goal_step * core.dt)
+
+
+@pytest.mark.parametrize("scenario", ["forest", "cf_forest"])
+def test_the_clearance_is_every_obstacle_at_every_substep(scenario):
+    """The integrator's least surface clearance over an agent step, which tests only the obstacles
+    that can hold it, against numpy over every obstacle at the end of every substep (the positions
+    from one-substep calls), in a packed field of 60 cylinders, the quadrotors at up to 6 m/s."""
+    from formation_env.core import FormationCore
+    from formation_env.kernels.records import ROTOR_SPEED, Rotors, physics_rows
+    from formation_env.scenarios import make_config
+
+    b, substeps = 4, 5
+    core = FormationCore(make_config(scenario, num_agents=8, formation="grid", start="slots"), b)
+    core.reset(seeds=list(range(b)))
+    rng = np.random.default_rng(1)
+    obstacles = np.zeros((b, 60, 3))
+    obstacles[..., 0] = rng.uniform(-2.0, 4.0, (b, 60))
+    obstacles[..., 1] = rng.uniform(-3.0, 3.0, (b, 60))
+    obstacles[..., 2] = rng.uniform(0.05, 0.4, (b, 60))
+    mask = rng.random((b, 60)) < 0.9
+    world = World(8, obstacles, mask, core.config.quad_radius)
+    state0 = core.state.reshape(b * 8, 12).copy()
+    state0[:, 3:5] = rng.uniform(-6.0, 6.0, (b * 8, 2))
+    alive = rng.random(b * 8) < 0.9
+    rl = core.rotor_level
+    dt = core.config.sim_dt
+    if rl is None:
+        command = Command(RAW, np.ones(4), np.zeros(4))
+        actions = np.tile([P.hover_thrust, 0.0, 0.0, 0.0], (b * 8, 1)) + rng.normal(scale=0.02, size=(b * 8, 4))
+
+        def advance(state, speeds, steps):
+            return kernels.advance(state, actions, command, alive, world, core._vehicle, dt, steps)
+    else:
+        command = Command(ROTOR_SPEED, np.ones(4), np.full(4, rl.hover_speed))
+        actions = rng.normal(scale=30.0, size=(b * 8, 4))
+        physics = physics_rows(core.config.quad.as_array(), rl.params, b * 8)
+
+        def advance(state, speeds, steps):
+            rotors = Rotors(rl.params, speeds, np.zeros((1, 1, 3)), physics)
+            return kernels.advance_rotors(state, rotors, actions, command, alive, world, core._vehicle, dt, steps)
+
+    speeds0 = np.full((b * 8, 4), 0.0 if rl is None else rl.hover_speed)
+    state, speeds = state0.copy(), speeds0.copy()
+    clear, _ = advance(state, speeds, substeps)
+    one, one_speeds, xy = state0.copy(), speeds0.copy(), []
+    for _ in range(substeps):
+        advance(one, one_speeds, 1)
+        xy.append(one[:, :2].copy())
+    assert np.array_equal(one, state)  # the same flight, one substep at a time
+    pos = np.stack(xy)  # (substeps, n, 2)
+    env = np.arange(b * 8) // 8
+    dx = pos[:, :, None, 0] - obstacles[env][None, :, :, 0]
+    dy = pos[:, :, None, 1] - obstacles[env][None, :, :, 1]
+    d = np.sqrt(dx * dx + dy * dy) - obstacles[env][None, :, :, 2] - core.config.quad_radius
+    want = np.where(mask[env][None], d, np.inf).min(axis=(0, 2))
+    assert np.array_equal(clear[alive], want[alive]) and np.all(np.isinf(clear[~alive]))
+    assert np.any(want[alive] < 0) and np.any(want[alive] > 0.2)  # inside and clear of cylinders
