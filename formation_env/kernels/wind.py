@@ -59,29 +59,30 @@ def _wind_step(means, coefs, state, gust, key, counter, h, out):
         k = key[e]
         ctr = counter[e]
         for s in range(steps):
-            r = np.empty(DRAWS_PER_STEP)
-            for j in range(DRAWS_PER_STEP):
-                r[j] = _uniform(k, ctr + np.uint64(j))
-            ctr += np.uint64(DRAWS_PER_STEP)
+            # The uniforms of counters ctr .. ctr + 8 (the stride; the ninth is not used), each
+            # drawn where it is used: the gust's two only when they can start one.
+            r1, r3 = _uniform(k, ctr + np.uint64(1)), _uniform(k, ctr + np.uint64(3))
             # Box-Muller: three pairs of normals from six uniforms (five used).
-            m0 = math.sqrt(-2.0 * math.log(r[0]))
-            m1 = math.sqrt(-2.0 * math.log(r[2]))
-            m2 = math.sqrt(-2.0 * math.log(r[4]))
-            n0 = m0 * math.cos(two_pi * r[1])
-            n1 = m0 * math.sin(two_pi * r[1])
-            n2 = m1 * math.cos(two_pi * r[3])
-            n3 = m1 * math.sin(two_pi * r[3])
-            n4 = m2 * math.cos(two_pi * r[5])
+            m0 = math.sqrt(-2.0 * math.log(_uniform(k, ctr)))
+            m1 = math.sqrt(-2.0 * math.log(_uniform(k, ctr + np.uint64(2))))
+            m2 = math.sqrt(-2.0 * math.log(_uniform(k, ctr + np.uint64(4))))
+            n0 = m0 * math.cos(two_pi * r1)
+            n1 = m0 * math.sin(two_pi * r1)
+            n2 = m1 * math.cos(two_pi * r3)
+            n3 = m1 * math.sin(two_pi * r3)
+            n4 = m2 * math.cos(two_pi * _uniform(k, ctr + np.uint64(5)))
             u = cu * u + su * n0
             v1, v2 = _second_order(v1, v2, coef, C_V, n1, n2)
             w1, w2 = _second_order(w1, w2, coef, C_W, n3, n4)
             tv = coef[C_V + 7] * v1 + coef[C_V + 8] * v2
             tw = coef[C_W + 7] * w1 + coef[C_W + 8] * w2
             # A gust passes over 2 d_m / V: start one with probability p_gust when none is on.
-            if tg == np.inf and r[6] < p_gust:
+            if tg == np.inf and _uniform(k, ctr + np.uint64(6)) < p_gust:
                 tg = 0.0
-                gx = math.cos(two_pi * r[7])
-                gy = math.sin(two_pi * r[7])
+                r7 = _uniform(k, ctr + np.uint64(7))
+                gx = math.cos(two_pi * r7)
+                gy = math.sin(two_pi * r7)
+            ctr += np.uint64(DRAWS_PER_STEP)
             g = 0.0
             if tg != np.inf:
                 tg += h
@@ -98,7 +99,7 @@ def _wind_step(means, coefs, state, gust, key, counter, h, out):
         counter[e] = ctr
 
 
-_wind_serial, _wind_threaded = serial_and_threaded(_wind_step, allocates=True)  # its draws' buffer
+_wind_serial, _wind_threaded = serial_and_threaded(_wind_step, allocates=True)  # views of its rows
 
 
 def wind_step(mean, coef, state, gust, key, counter, h, out):
