@@ -1,6 +1,7 @@
 """Wind: the Dryden turbulence's variance and autocorrelation against the forms of MIL-F-8785C /
 MIL-HDBK-1797 (the analytic autocorrelation, itself checked against the standard's power spectrum
-by numerical integration with scipy), the 1-cosine gust, and the compiled draws' determinism."""
+by numerical integration with scipy), the 1-cosine gust, the compiled draws against the model's counter streams in plain Python, and
+their determinism."""
 
 import math
 
@@ -125,6 +126,72 @@ def test_still_air_when_off_and_the_draws_are_per_environment():
     out = np.zeros((1, 40, 3))
     wind_step(np.array(params.mean), c, starts[5:6].copy(), gust, keys[5:6].copy(), np.zeros(1, np.uint64), 0.005, out)
     assert np.array_equal(out[0], a[5])
+
+
+_M64 = (1 << 64) - 1
+
+
+def _uniform_reference(key: int, counter: int) -> float:
+    """SplitMix64's output function of ``key + counter * golden`` as a uniform in (0, 1), in Python integers."""
+    z = (key + counter * 0x9E3779B97F4A7C15) & _M64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _M64
+    z ^= z >> 31
+    return ((z >> 11) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+def _wind_reference(mean, c, state, gust, key, steps, h):
+    """One environment's wind, in plain Python: nine counters a physics step (the ninth unused),
+    Box-Muller pairs from the first six, the gust's start and direction from the seventh and eighth;
+    returns the wind (steps, 3) and how many gusts started."""
+    u, v1, v2, w1, w2 = state
+    tg, gx, gy = gust
+    out, ctr, two_pi, gusts = [], 0, 2.0 * math.pi, 0
+    for _ in range(steps):
+        r = [_uniform_reference(key, ctr + j) for j in range(9)]
+        ctr += 9
+        m = [math.sqrt(-2.0 * math.log(r[j])) for j in (0, 2, 4)]
+        n = (m[0] * math.cos(two_pi * r[1]), m[0] * math.sin(two_pi * r[1]), m[1] * math.cos(two_pi * r[3]))
+        n += (m[1] * math.sin(two_pi * r[3]), m[2] * math.cos(two_pi * r[5]))
+        u = c[W.C_U_A] * u + c[W.C_U_S] * n[0]
+        cv, cw = c[W.C_V : W.C_V + 9], c[W.C_W : W.C_W + 9]
+        v1, v2 = cv[0] * v1 + cv[1] * v2 + cv[4] * n[1], cv[2] * v1 + cv[3] * v2 + cv[5] * n[1] + cv[6] * n[2]
+        w1, w2 = cw[0] * w1 + cw[1] * w2 + cw[4] * n[3], cw[2] * w1 + cw[3] * w2 + cw[5] * n[3] + cw[6] * n[4]
+        tv, tw = cv[7] * v1 + cv[8] * v2, cw[7] * w1 + cw[8] * w2
+        if tg == math.inf and r[6] < c[W.C_GUST_P]:
+            tg, gx, gy = 0.0, math.cos(two_pi * r[7]), math.sin(two_pi * r[7])
+            gusts += 1
+        g = 0.0
+        if tg != math.inf:
+            tg += h
+            if c[W.C_GUST_RATE] * tg >= two_pi:
+                tg = math.inf
+            else:
+                g = 0.5 * c[W.C_GUST_AMP] * (1.0 - math.cos(c[W.C_GUST_RATE] * tg))
+        ex, ey = c[W.C_DIR], c[W.C_DIR + 1]
+        out.append((mean[0] + ex * u - ey * tv + g * gx, mean[1] + ey * u + ex * tv + g * gy, mean[2] + tw))
+    return np.array(out), gusts
+
+
+def test_the_compiled_draws_are_the_counter_streams_of_the_model():
+    # Gusts every few seconds, so that the gust's draws are taken and skipped both.
+    params = W.WindParams(mean=(1.0, 2.0, 0.0), w20=5.0, gust_amplitude=1.5, gust_length=1.0, gust_rate=2.0)
+    h, envs, steps = 0.005, 3, 400
+    c = W.model_coefficients(params, 1.0, h)
+    rng = np.random.default_rng(11)
+    state = np.stack([W.stationary_start(params, 1.0, rng) for _ in range(envs)])
+    keys = rng.integers(0, 2**63, size=envs).astype(np.uint64)
+    gust = np.tile([np.inf, 0.0, 0.0], (envs, 1))
+    out = np.zeros((envs, steps, 3))
+    counter = np.zeros(envs, np.uint64)
+    wind_step(np.array(params.mean), c, state.copy(), gust, keys.copy(), counter, h, out)
+    assert np.all(counter == 9 * steps)
+    gusts = 0
+    for e in range(envs):
+        want, started = _wind_reference(params.mean, c, state[e], (math.inf, 0.0, 0.0), int(keys[e]), steps, h)
+        assert np.array_equal(out[e], want), e
+        gusts += started
+    assert gusts > 0  # gusts started: the streams with and without the gust draws are both compared
 
 
 @pytest.mark.parametrize(
