@@ -1,7 +1,7 @@
 """Wind: the Dryden turbulence's variance and autocorrelation against the forms of MIL-F-8785C /
 MIL-HDBK-1797 (the analytic autocorrelation, itself checked against the standard's power spectrum
-by numerical integration with scipy), the 1-cosine gust, the compiled draws against the model's counter streams in plain Python, and
-their determinism."""
+by numerical integration with scipy), the 1-cosine gust, the compiled draws against the model's
+counter streams in plain Python, and their determinism."""
 
 import math
 
