@@ -149,9 +149,8 @@ class RotorLevel:
         ``thrust_lin``, ``thrust_quad``, ``drag_xy``, ``drag_z``); ``"wind"``, the two factors
         (``<name>_scale``) and the wind they made (``mean`` (3,) m/s, ``w20`` m/s,
         ``gust_amplitude`` m/s)."""
-        r = self.ranges
         out: dict[str, dict[str, Any]] = {}
-        if r.vehicle_on:
+        if self._vehicle_drawn:
             n = self.speeds.shape[1]
             rows = self.physics[e * n : (e + 1) * n]
             part: dict[str, Any] = {
@@ -164,7 +163,7 @@ class RotorLevel:
             ):  # fmt: skip
                 part[key] = tuple(rows[:, row].tolist())
             out["vehicle"] = part
-        if r.wind_on and self.wind_on:
+        if self._wind_drawn and self.wind_on:
             wind = scaled_wind(self.config.wind, *self.wind_factors[:, e])
             out["wind"] = {
                 "wind_mean_scale": float(self.wind_factors[0, e]),

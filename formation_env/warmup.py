@@ -25,17 +25,16 @@ def warm_up() -> float:
     sensing model, and the Crazyflie in wind), of one large swarm, and the open-loop integrator;
     returns the seconds it took."""
     t0 = time.perf_counter()
+    batches = []
     for name in ("paper_obstacle", "paper_obstacle_noisy", "cf_forest_strong_wind"):
         cfg = make_config(name)
-        for envs in (1, PARALLEL_THRESHOLD // cfg.num_agents + 1):
-            core = FormationCore(cfg, envs)
-            core.reset(seeds=list(range(envs)))
-            core.step(np.zeros((envs, cfg.num_agents, core.action_dim)))
+        batches += [(cfg, 1), (cfg, PARALLEL_THRESHOLD // cfg.num_agents + 1)]
     # One swarm of PARALLEL_THRESHOLD quadrotors: the threads over agents (kernels.assess).
-    swarm = make_config("paper_open", num_agents=PARALLEL_THRESHOLD, formation="grid", start="slots")
-    core = FormationCore(swarm, 1)
-    core.reset(seeds=[0])
-    core.step(np.zeros((1, swarm.num_agents, core.action_dim)))
+    batches.append((make_config("paper_open", num_agents=PARALLEL_THRESHOLD, formation="grid", start="slots"), 1))
+    for cfg, envs in batches:
+        core = FormationCore(cfg, envs)
+        core.reset(seeds=list(range(envs)))
+        core.step(np.zeros((envs, cfg.num_agents, core.action_dim)))
     step(np.zeros(12), np.zeros(4))
     return time.perf_counter() - t0
 

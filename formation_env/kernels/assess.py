@@ -38,7 +38,7 @@ from formation_env.kernels.records import (
     Sensor,
     World,
 )
-from formation_env.kernels.sense import build_cells, observe_agent, pair_scan
+from formation_env.kernels.sense import build_cells, cells_and_pairs, observe_agent
 from formation_env.rewards import NUM_TERMS, reward_terms
 
 _reward_terms = inline(reward_terms)
@@ -147,10 +147,9 @@ def _assess(
         step_return = 0.0
         flying = 0  # agents still in the episode after this step, and their squared slot errors
         squared_error = 0.0
-        grid = build_cells(env, first, state, sensed, world, sensor, nearest)
-        paired = grid[3] > 0
-        if paired:
-            pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, touching_counts)
+        grid, paired = cells_and_pairs(
+            env, first, state, sensed, world, sensor, nearest, best_ds, best_js, closest2s, touching_counts
+        )
         for i in range(first, first + agents):
             if not sensed[i]:
                 _out_of_episode(obs, real, events, i)

@@ -87,8 +87,21 @@ def _search_radius(world, sensor):
 
 
 @inline
+def _column_row(x, y, x0, y0, h, nx, ny):
+    """The column and row of the cell that holds ``(x, y)``."""
+    return min(int((x - x0) / h), nx - 1), min(int((y - y0) / h), ny - 1)
+
+
+@inline
 def _cell_of(x, y, x0, y0, h, nx, ny):
-    return min(int((y - y0) / h), ny - 1) * nx + min(int((x - x0) / h), nx - 1)
+    ci, cj = _column_row(x, y, x0, y0, h, nx, ny)
+    return cj * nx + ci
+
+
+@inline
+def _last_ring(ci, cj, nx, ny):
+    """The Chebyshev distance from cell ``(ci, cj)`` to the grid's farthest cell."""
+    return max(ci, nx - 1 - ci, cj, ny - 1 - cj)
 
 
 @inline
@@ -263,6 +276,17 @@ def pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, 
 
 
 @inline
+def cells_and_pairs(env, first, state, sensed, world, sensor, nearest, best_ds, best_js, closest2s, touching):
+    """Environment ``env``'s cell list (:func:`build_cells`) and, where it has cells, its pairs
+    (:func:`pair_scan`, into the plain arrays of ``nearest`` given). Returns ``(grid, paired)``."""
+    grid = build_cells(env, first, state, sensed, world, sensor, nearest)
+    paired = grid[3] > 0
+    if paired:
+        pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, touching)
+    return grid, paired
+
+
+@inline
 def _clip(v, low, high, c):
     return min(max(v, low[c]), high[c])
 
@@ -334,9 +358,8 @@ def _rings(i, px, py, pz, first, world, sensor, nearest, grid, best_d, best_j):
     items, points = nearest.cell_items, nearest.cell_points
     radius = sensor.sensing_radius
     need = _search_radius(world, sensor)
-    ci = min(int((px - x0) / h), nx - 1)
-    cj = min(int((py - y0) / h), ny - 1)
-    last = max(ci, nx - 1 - ci, cj, ny - 1 - cj)
+    ci, cj = _column_row(px, py, x0, y0, h, nx, ny)
+    last = _last_ring(ci, cj, nx, ny)
     r = 0
     while True:
         for b in range(max(cj - r, 0), min(cj + r, ny - 1) + 1):
@@ -380,9 +403,8 @@ def _neighbors(o, i, first, state, sensed, world, sensor, nearest, grid, paired)
     if paired:
         # Exact when every cell is adjacent to the agent's, or the nearest is within a cell's
         # width (the rings would stop after the adjacent cells).
-        ci = min(int((px - x0) / h), nx - 1)
-        cj = min(int((py - y0) / h), ny - 1)
-        paired = max(ci, nx - 1 - ci, cj, ny - 1 - cj) <= 1 or np.sqrt(nearest.pair_closest2[i]) <= h - CELL_MARGIN
+        ci, cj = _column_row(px, py, x0, y0, h, nx, ny)
+        paired = _last_ring(ci, cj, nx, ny) <= 1 or np.sqrt(nearest.pair_closest2[i]) <= h - CELL_MARGIN
     if paired:
         closest2, touch = nearest.pair_closest2[i], nearest.pair_touching[i]
     else:
@@ -463,10 +485,9 @@ def _sense(state, sensed, formation, world, sensor, nearest, obs, slot_error):
     closest2s, touching = nearest.pair_closest2, nearest.pair_touching
     for env in prange(n_env):
         first = env * world.agents_per_env
-        grid = build_cells(env, first, state, sensed, world, sensor, nearest)
-        paired = grid[3] > 0
-        if paired:
-            pair_scan(first, world, sensor, nearest, grid, best_ds, best_js, closest2s, touching)
+        grid, paired = cells_and_pairs(
+            env, first, state, sensed, world, sensor, nearest, best_ds, best_js, closest2s, touching
+        )
         for i in range(first, first + world.agents_per_env):
             if sensed[i]:
                 slot_error[i] = observe_agent(
