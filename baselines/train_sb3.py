@@ -729,8 +729,10 @@ def _train(
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from formation_env.sb3 import make_vec_env
+    from formation_env.threads import start_numba_threads
 
     s = settings
+    start_numba_threads()  # first: its start would undo torch's thread count (formation_env.threads)
     torch.set_num_threads(s["threads"])
     os.makedirs(out, exist_ok=True)
     env_settings = {**ENV_DEFAULTS, **s["env_overrides"]}

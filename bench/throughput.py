@@ -511,7 +511,9 @@ def ppo_env_share(num_envs=16, timesteps=40_000):
     from stable_baselines3 import PPO
 
     from formation_env.sb3 import make_vec_env
+    from formation_env.threads import start_numba_threads
 
+    start_numba_threads()  # before torch's threads are set (formation_env.threads)
     torch.set_num_threads(1)
     venv = make_vec_env(num_envs)
     spent = {"t": 0.0}

@@ -1,0 +1,29 @@
+"""numba's thread pool and torch's threads in one process.
+
+numba's threaded loops run on OpenMP here (its default threading layer when the library is
+present), as torch's do. When numba's pool starts with the compilation of a threaded kernel (one
+not yet in numba's cache: a fresh install, an edited kernel), the process's OpenMP thread count
+becomes numba's (every core), undoing a ``torch.set_num_threads`` made before. A training
+process then runs torch on every core beside numba's threads: measured on this 2-core machine,
+two runs on the Crazyflie side by side trained at 1.7k transitions per second each instead of
+10k. Once the pool has started, neither a compilation nor a launch changes the count
+(``tests/kernels/test_threads.py``). So start numba's pool first (:func:`start_numba_threads`),
+then set torch's threads.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import prange
+
+
+@numba.njit(parallel=True, cache=True)
+def _count(out):
+    for i in prange(out.shape[0]):
+        out[i] = i
+
+
+def start_numba_threads() -> None:
+    """Start numba's thread pool now, if it has not started (a later call costs one launch)."""
+    _count(np.empty(numba.get_num_threads()))
