@@ -41,6 +41,7 @@ _REGISTRY: dict[str, Callable[[], dict[str, Any]]] = {
     "cf_forest_light_wind": airframes.cf_forest_light_wind,
     "cf_forest_strong_wind": airframes.cf_forest_strong_wind,
     "cf_forest_randomised": airframes.cf_forest_randomised,
+    "train_traps_randomised": airframes.train_traps_randomised,
     **families.REGISTRY,
 }
 # The swarms (64 and 256 quadrotors): tests run the checkers on them separately, in few steps.

@@ -26,10 +26,16 @@ cf2x_L250 values, and where they come from:
   strong's).
 
 The weakest vehicle (thrust 0.9, mass 1.1) keeps a thrust-to-weight of 1.25 (nominal 1.53).
+
+For training (``train_traps_randomised``): ``train_traps``'s layouts with the Crazyflie, the
+realistic sensing and :data:`TRAINING_RANDOMISED`, which is :data:`RANDOMISED` with the wind
+drawn from still air to the strong wind (mean and turbulence factors 0-1), so that one policy
+sees every wind the robustness table flies.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from formation_env.randomisation import VehicleRandomisation
@@ -47,6 +53,7 @@ RANDOMISED = VehicleRandomisation(
     wind_mean=(1.0 / 3.0, 1.0),
     wind_turbulence=(0.4, 1.0),
 )
+TRAINING_RANDOMISED = dataclasses.replace(RANDOMISED, wind_mean=(0.0, 1.0), wind_turbulence=(0.0, 1.0))
 
 
 def cf_paper() -> dict[str, Any]:
@@ -73,3 +80,16 @@ def cf_forest_randomised() -> dict[str, Any]:
     """``cf_forest_strong_wind`` with realistic sensing and every vehicle and wind level drawn per
     episode (:data:`RANDOMISED`)."""
     return dict(cf_forest_strong_wind(), sensing=REALISTIC, randomisation=RANDOMISED)
+
+
+def train_traps_randomised() -> dict[str, Any]:
+    """For training: ``train_traps``'s layouts with the Crazyflie in wind from still air to strong
+    (gusts included), realistic sensing and every vehicle drawn per episode
+    (:data:`TRAINING_RANDOMISED`)."""
+    return dict(
+        suite.train_traps(),
+        airframe="crazyflie",
+        wind=dict(STRONG_WIND),
+        sensing=REALISTIC,
+        randomisation=TRAINING_RANDOMISED,
+    )
