@@ -41,6 +41,9 @@ SHIPPED_MODEL = "baselines/models/ppo_apf_residual.zip"
 # PPO on the position action alone: no APF at run time (docs/training.md).
 APF_FREE_MODEL = "baselines/models/ppo_position.zip"
 DEFAULT_POLICIES = ("apf", "apf_los", "pd", "random", SHIPPED_MODEL, APF_FREE_MODEL)
+# The shipped policy's recipe trained under disturbance (train_traps_randomised, docs/training.md):
+# flown in the robustness section only.
+RANDOMISED_MODEL = "baselines/models/ppo_apf_residual_randomised.zip"
 TABLE_METRICS = (
     "success",
     "agents_collided",
@@ -158,7 +161,9 @@ def compute_cells(
 ROBUST_NOTE = (
     "The baselines and the shipped policy act on the observation the scenario gives (noisy and one agent "
     "step late where the sensing is on); the shipped policy flies the Crazyflie zero-shot through its "
-    "`apf_residual` action (trained on the paper's airframe, exact sensing, still air). "
+    "`apf_residual` action (trained on the paper's airframe, exact sensing, still air); "
+    "`ppo_apf_residual_randomised` is the same recipe trained on `train_traps_randomised` (the Crazyflie, "
+    "realistic sensing, every vehicle drawn and the wind from still air to strong; docs/training.md). "
     "`cf_forest_randomised` also draws each quadrotor's mass, inertia, motor time constant, thrust and drag "
     "and each episode's wind level (`VehicleRandomisation`, docs/physics.md); the controllers keep the "
     "nominal values. Wind sweep: "
@@ -367,24 +372,43 @@ def robust_markdown(section: dict[str, Any], suite: dict[str, Any]) -> list[str]
                     cells = " | ".join(_cell(s[m], m) if m in s else "-" for m in ROBUST_METRICS)
                 lines.append(f"| {label} | {policy_label(pol)} | {cells} |")
         lines.append("")
-    fell = collapses(section, suite)
-    lost = [
-        (k, why)
-        for k, by in section["results"].items()
-        if not any("error" in v for v in by.values())
-        for why in losses(by, SHIPPED_MODEL)
-    ]
-    lines += [
-        f"Where {policy_label(SHIPPED_MODEL)} collapses under disturbance (its success 95% interval wholly below "
-        "its own undisturbed one: the suite's scenario for a named scenario and a sweep's first point, the "
-        "sweep's first point for the others): " + ("; ".join(fell) if fell else "nowhere") + ".",
-        "",
-        "Where it clearly loses to the better classical baseline (95% intervals apart): "
-        + ("; ".join(f"**{k}**: {why}" for k, why in lost) if lost else "nowhere")
-        + ".",
-        "",
-    ]
+    for model in (m for m in (SHIPPED_MODEL, RANDOMISED_MODEL) if m in section["policies"]):
+        lines += _robust_verdicts(section, suite, model)
     return lines
+
+
+def _robust_verdicts(section: dict[str, Any], suite: dict[str, Any], model: str) -> list[str]:
+    """Where ``model`` collapses under disturbance, where it clearly loses to the better
+    classical baseline and where it keeps clearly more quadrotors than APF + PD."""
+    results = {k: by for k, by in section["results"].items() if not any("error" in v for v in by.values())}
+    fell = collapses(section, suite, model)
+    lost = [(k, why) for k, by in results.items() for why in losses(by, model)]
+    kept = [(k, why) for k, by in results.items() if (why := fewer_collided(by, model, "apf"))]
+    name = policy_label(model)
+
+    def listed(items: list[tuple[str, str]]) -> str:
+        return "; ".join(f"**{k}**: {why}" for k, why in items) if items else "nowhere"
+
+    return [
+        f"Where {name} collapses under disturbance (its success 95% interval wholly below its own undisturbed "
+        "one: the suite's scenario for a named scenario and a sweep's first point, the sweep's first point for "
+        "the others): " + ("; ".join(fell) if fell else "nowhere") + ".",
+        "",
+        f"Where {name} clearly loses to the better classical baseline (95% intervals apart): {listed(lost)}.",
+        "",
+        f"Where {name} keeps clearly more quadrotors than APF + PD (agents collided, 95% intervals apart): "
+        f"{listed(kept)}.",
+        "",
+    ]
+
+
+def fewer_collided(by_policy: dict[str, Any], model: str, baseline: str) -> str:
+    """``model``'s agents collided against ``baseline``'s where ``model``'s 95% interval lies wholly
+    below; "" elsewhere."""
+    if model not in by_policy or baseline not in by_policy:
+        return ""
+    m, b = by_policy[model]["agents_collided"], by_policy[baseline]["agents_collided"]
+    return f"{m['mean']:.2f} against {b['mean']:.2f}" if m["high"] < b["low"] else ""
 
 
 SWARM_NOTE = (
@@ -533,13 +557,14 @@ def _main(argv: Sequence[str] | None = None) -> int:
             data[key]["note"] = NOTES[key].format(trained_on=trained_on(SHIPPED_MODEL))
     if "robustness" in args.sections:
         cells = robust_cells()
+        robust = general + [RANDOMISED_MODEL]
         data["robustness"] = {
             "episodes": args.robust_episodes,
-            "policies": general,
+            "policies": robust,
             "cells": cells,
             "command": command,
             "commit": commit,
-            "results": compute_cells(general, cells, args.robust_episodes, not args.no_progress),
+            "results": compute_cells(robust, cells, args.robust_episodes, not args.no_progress),
             "note": ROBUST_NOTE,
         }
     if "swarms" in args.sections:
