@@ -226,8 +226,115 @@ class FormationVecEnv(VecEnv):
         pass
 
 
+class MixedVecEnv(VecEnv):
+    """Formations of several sizes as one VecEnv: ``parts``, :class:`FormationVecEnv` s whose
+    observation and action spaces are the same (the observed neighbour and obstacle slots fixed,
+    e.g. ``num_neighbors=2``), their slots one after the other. SB3 needs a fixed number of slots
+    and one space; a core flies one agent count, so formations of 3, 6 and 12 quadrotors train one
+    shared policy side by side as parts. Seeded, part ``p``'s formation ``b`` gets ``seed`` plus
+    ``b`` plus the formations of the parts before it: every formation its own seed."""
+
+    def __init__(self, parts: Sequence[FormationVecEnv]):
+        self.parts = list(parts)
+        if not self.parts:
+            raise ValueError("MixedVecEnv needs at least one part, got none")
+        first = self.parts[0]
+        for k, part in enumerate(self.parts[1:], 1):
+            for name in ("observation_space", "action_space"):
+                if getattr(part, name) != getattr(first, name):
+                    raise ValueError(
+                        f"MixedVecEnv part {k} ({part.agents_per_env} agents) has {name} {getattr(part, name)}, "
+                        f"part 0 ({first.agents_per_env} agents) {getattr(first, name)}: the parts need one space "
+                        "(set num_neighbors and num_obstacles_observed alike)"
+                    )
+        self._bounds = np.cumsum([0] + [p.num_envs for p in self.parts])
+        super().__init__(int(self._bounds[-1]), first.observation_space, first.action_space)
+        self._actions: NDArray | None = None
+
+    def reset(self) -> NDArray[np.float32]:
+        obs = np.concatenate([p.reset() for p in self.parts])
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: NDArray) -> None:
+        self._actions = check_batch_actions(actions, (self.num_envs, self.parts[0].core.action_dim))
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
+        a, self._actions = self._actions, None
+        obs, rewards, dones, infos = [], [], [], []
+        for p, lo, hi in zip(self.parts, self._bounds[:-1], self._bounds[1:]):
+            o, r, d, i = p.step(a[lo:hi])
+            obs.append(o)
+            rewards.append(r)
+            dones.append(d)
+            infos += i
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        seed = V.seed(seed)
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        out: list[int | None] = []
+        formations = 0
+        for p in self.parts:
+            out += p.seed(seed + formations)
+            formations += p.num_formations
+        return out
+
+    def _split(self, indices) -> list[tuple[FormationVecEnv, list[int]]]:
+        """The parts that ``indices`` reach, each with its own slot indices, in slot order."""
+        out: list[tuple[FormationVecEnv, list[int]]] = []
+        for k in self._get_indices(indices):
+            p = int(np.searchsorted(self._bounds, k, side="right")) - 1
+            if not out or out[-1][0] is not self.parts[p]:
+                out.append((self.parts[p], []))
+            out[-1][1].append(k - int(self._bounds[p]))
+        return out
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [v for p, ks in self._split(indices) for v in p.get_attr(attr_name, ks)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for p, ks in self._split(indices):
+            p.set_attr(attr_name, value, ks)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [
+            v
+            for p, ks in self._split(indices)
+            for v in p.env_method(method_name, *method_args, indices=ks, **method_kwargs)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[NDArray[np.uint8] | None]:
+        return [im for p in self.parts for im in p.get_images()]
+
+    def close(self) -> None:
+        for p in self.parts:
+            p.close()
+
+
 def make_vec_env(
     num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb", **config: Any
 ) -> FormationVecEnv:
     """An SB3 VecEnv of ``num_envs`` formations (``num_envs * N`` slots) of ``scenario`` with ``config`` overrides."""
     return FormationVecEnv(num_envs, scenario, dead_agent=dead_agent, **config)
+
+
+def make_mixed_vec_env(parts: Sequence[tuple[str, int]], dead_agent: str = "absorb", **config: Any) -> MixedVecEnv:
+    """A :class:`MixedVecEnv` of ``parts``, ``(scenario, formations)`` pairs (e.g. ``[("train_traps", 32),
+    ("families_mix_n6", 8), ("forest_n12", 4)]``), each with the same ``config`` overrides."""
+    built = []
+    for k, part in enumerate(parts):
+        if not (isinstance(part, (tuple, list)) and len(part) == 2 and isinstance(part[0], str)):
+            raise ValueError(f"make_mixed_vec_env parts[{k}] must be a (scenario, formations) pair, got {part!r}")
+        scenario, formations = part
+        n = V.integer(f"parts[{k}] formations", formations, 1, None, what="a positive integer")
+        built.append(FormationVecEnv(n, scenario, dead_agent=dead_agent, **config))
+    return MixedVecEnv(built)
