@@ -260,8 +260,11 @@ def make_settings(
     command: str = "",
     reward: dict | None = None,
     max_minutes: float = 0.0,
+    mix: Sequence[tuple[str, int]] = (),
 ) -> dict[str, Any]:
-    """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked."""
+    """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked. ``mix``:
+    more ``(scenario, formations)`` parts beside ``scenario``'s ``num_envs`` formations (formations
+    of other sizes, :func:`formation_env.sb3.make_mixed_vec_env`)."""
     settings = dict(
         algo=algo,
         scenario=scenario,
@@ -274,6 +277,7 @@ def make_settings(
         checkpoint_every=checkpoint_every,
         threads=threads,
         max_minutes=max_minutes,
+        mix=[list(part) for part in mix],
         env_overrides=dict(env_overrides or {}),
         hyper=dict(hyper or {}),
         reward=dict(reward or {}),
@@ -308,6 +312,12 @@ def check_settings(s: dict[str, Any]) -> None:
                 "checkpoint_every": " (0: no checkpoints)",
             }.get(key, "")
             raise ValueError(f"--{key.replace('_', '-')} {v!r}: must be {rng}{zero}")
+    for part in s.get("mix", []):
+        scenario, formations = part
+        if scenario not in scenario_names():
+            raise ValueError(f"--mix {scenario}:{formations}: unknown scenario {scenario!r}; valid: {scenario_names()}")
+        if not _is_int(formations) or formations < 1:
+            raise ValueError(f"--mix {scenario}:{formations}: the formations must be an integer >= 1")
     if not _is_num(s["max_minutes"]) or s["max_minutes"] < 0:
         raise ValueError(f"--max-minutes {s['max_minutes']!r}: must be a number >= 0 (0: no limit)")
     for key, flag in (("env_overrides", "--env"), ("hyper", "--hyper"), ("reward", "--reward")):
@@ -322,7 +332,9 @@ def check_settings(s: dict[str, Any]) -> None:
         json.dumps(env)
     except TypeError as e:
         raise ValueError(f"--env {s['env_overrides']!r}: must be JSON values ({e})") from None
-    checks = [("--env", s["env_overrides"], name, env) for name in dict.fromkeys([s["scenario"], *s["eval_scenarios"]])]
+    mixed = [scenario for scenario, _ in s.get("mix", [])]
+    names = dict.fromkeys([s["scenario"], *mixed, *s["eval_scenarios"]])
+    checks = [("--env", s["env_overrides"], name, env) for name in names]
     if s["reward"]:
         checks.append(("--reward", s["reward"], s["scenario"], {**env, "reward": s["reward"]}))
     for flag, given, name, config in checks:
@@ -330,6 +342,20 @@ def check_settings(s: dict[str, Any]) -> None:
             make_config(name, **config)
         except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as e:
             raise ValueError(f"{flag} {json.dumps(given)} (on {name}): {e}") from None
+    _check_mix_spaces(s["scenario"], mixed, env)
+
+
+def _check_mix_spaces(scenario: str, mixed: Sequence[str], env: dict[str, Any]) -> None:
+    """The parts of a mixed run observe alike: one policy, one observation space."""
+    dim = make_config(scenario, **env).observation_layout.dim
+    for name in mixed:
+        cfg = make_config(name, **env)
+        if cfg.observation_layout.dim != dim:
+            raise ValueError(
+                f"--mix {name}: its {cfg.num_agents} quadrotors observe {cfg.observation_layout.dim} entries, "
+                f"--scenario {scenario}'s {dim}: give every part the same neighbour and obstacle slots "
+                '(--env \'{"num_neighbors": 2, "num_obstacles_observed": 8}\')'
+            )
 
 
 def git_commit() -> str:
@@ -424,6 +450,7 @@ class _Run:
                 "timesteps": int(model.num_timesteps),
                 "seed": s["seed"],
                 "num_envs": s["num_envs"],
+                **({"mix": s["mix"]} if s.get("mix") else {}),
                 "slots": venv.num_envs,
                 "threads": s["threads"],
                 "training_seconds": self.seconds(),
@@ -675,6 +702,7 @@ def train(
     command: str = "",
     reward: dict | None = None,
     max_minutes: float = 0.0,
+    mix: Sequence[tuple[str, int]] = (),
 ) -> dict[str, Any]:
     """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values only."""
     settings = make_settings(
@@ -693,6 +721,7 @@ def train(
         command,
         reward,
         max_minutes,
+        mix,
     )
     check_out(out)
     if list_checkpoints(out):
@@ -726,9 +755,9 @@ def _train(
 ) -> dict[str, Any]:
     import torch
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-    from formation_env.sb3 import make_vec_env
+    from formation_env.sb3 import make_mixed_vec_env, make_vec_env
     from formation_env.threads import start_numba_threads
 
     s = settings
@@ -746,9 +775,13 @@ def _train(
         {"from_timesteps": checkpoint[1]["num_timesteps"] if checkpoint else 0, "commit": git_commit()}
     )  # the code this session runs
     if checkpoint is None:
-        venv = VecNormalize(
-            VecMonitor(make_vec_env(s["num_envs"], s["scenario"], **train_settings)), gamma=params["gamma"]
-        )
+        inner: VecEnv
+        if s.get("mix"):
+            parts = [(s["scenario"], s["num_envs"]), *((scen, n) for scen, n in s["mix"])]
+            inner = make_mixed_vec_env(parts, **train_settings)
+        else:
+            inner = make_vec_env(s["num_envs"], s["scenario"], **train_settings)
+        venv = VecNormalize(VecMonitor(inner), gamma=params["gamma"])
         venv.seed(s["seed"])
         model = cls(
             "MlpPolicy",
@@ -803,6 +836,17 @@ def _train(
 
 
 # ------------------------------------------------------------------------------------ CLI
+def _mix_parts(ap: argparse.ArgumentParser, text: str) -> list[tuple[str, int]]:
+    """``--mix``'s ``SCENARIO:FORMATIONS`` pairs."""
+    parts = []
+    for item in (x for x in text.split(",") if x):
+        scenario, colon, count = item.partition(":")
+        if not (scenario and colon and count.isdigit()):
+            ap.error(f"--mix {text!r}: must be SCENARIO:FORMATIONS pairs separated by commas (bad pair {item!r})")
+        parts.append((scenario, int(count)))
+    return parts
+
+
 def _json_object(ap: argparse.ArgumentParser, flag: str, text: str) -> dict:
     try:
         value = json.loads(text) if text else {}
@@ -826,6 +870,7 @@ _RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "checkpoint_every": lambda s: s["checkpoint_every"],
     "threads": lambda s: s["threads"],
     "max_minutes": lambda s: s["max_minutes"],
+    "mix": lambda s: s.get("mix", []),
     "reward": lambda s: s["reward"],
     "hyper": lambda s: s["hyper"],
     "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],
@@ -885,6 +930,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="JSON",
         help='hyperparameters over the defaults, e.g. \'{"n_epochs": 10, "policy_kwargs": {"log_std_init": -1.0}}\'',
     )
+    ap.add_argument(
+        "--mix",
+        default="",
+        metavar="SCENARIO:FORMATIONS,...",
+        help="more formations beside --scenario's --num-envs, e.g. families_mix_n6:8,forest_n12:4: formations of "
+        "other sizes trained side by side (every part observes alike: fix num_neighbors in --env)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     unset = object()
     args = ap.parse_args(argv, namespace=argparse.Namespace(**{a.dest: unset for a in ap._actions if a.dest != "help"}))
@@ -904,6 +956,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         reward[key] = number
     hyper, env = (_json_object(ap, flag, text) for flag, text in (("--hyper", args.hyper), ("--env", args.env)))
+    mix = _mix_parts(ap, args.mix)
     command = "python -m baselines.train_sb3 " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
         settings = make_settings(
@@ -922,6 +975,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             command,
             reward,
             args.max_minutes,
+            mix,
         )
     except ValueError as e:
         ap.error(str(e))
@@ -941,6 +995,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             mine = {
                 "env": {k: v for k, v in env.items() if k != "action_type"},
                 "eval_scenarios": scen,
+                "mix": [list(part) for part in mix],
                 "reward": reward,
                 "hyper": hyper,
             }.get(dest, settings.get(dest))
@@ -977,6 +1032,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             command=command,
             reward=reward,
             max_minutes=args.max_minutes,
+            mix=mix,
         )
     except (TypeError, ValueError) as e:
         ap.error(str(e))

@@ -209,3 +209,25 @@ def test_a_save_killed_mid_write_leaves_the_old_file(tmp_path):
         atomic_write(target, lambda f: (f.write(b"half"), (_ for _ in ()).throw(RuntimeError("disk full"))))
     assert target.read_bytes() == b"old and whole"
     assert sorted(p.name for p in target.parent.iterdir()) == sorted([target.name, tmp.name])
+
+
+def test_a_mixed_run_resumes_to_the_same_end(tmp_path):
+    # Formations of 3 and of 6 (--mix): the environments mid-episode are restored part by part.
+    mixed = [*RUN[: RUN.index("--timesteps")], "--mix", "families_mix_n6:1", *RUN[RUN.index("--timesteps") :]]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*mixed, "--out", str(whole)]) == 0
+    shutil.copytree(whole, cut)
+    states = {path: read_checkpoint(path) for path in list_checkpoints(str(cut))}
+    first = min(states, key=lambda p: states[p]["num_timesteps"])
+    assert len(states) > 1 and not states[first]["complete"]
+    assert states[first]["settings"]["mix"] == [["families_mix_n6", 1]]
+    for path in states:  # back to the first checkpoint, as if killed just after it
+        if path != first:
+            os.remove(path)
+    for name in ("model.zip", "model.json", "model.obs_norm.npz"):
+        os.remove(cut / name)
+    assert main(["--resume", str(cut), "--no-progress"]) == 0
+    mw, mc = (json.loads((d / "model.json").read_text()) for d in (whole, cut))
+    assert mc["slots"] == mw["slots"] == 2 * 3 + 6 and mc["timesteps"] == mw["timesteps"]
+    assert mc["eval_history"] == mw["eval_history"]
+    assert same_params(cut / "model.zip", whole / "model.zip")

@@ -44,6 +44,13 @@ def bad_cases(tmp_path):
         (["--reward", "effort=lots"], ["--reward 'effort=lots'", "finite number"]),
         (["--reward", "nosuch=1"], ['--reward {"nosuch": 1.0}', "unknown reward key(s) ['nosuch']"]),
         (["--scenario", "nowhere"], ["--scenario 'nowhere'", "unknown scenario"]),
+        (["--mix", "forest_n12"], ["--mix 'forest_n12'", "SCENARIO:FORMATIONS pairs", "bad pair 'forest_n12'"]),
+        (["--mix", "nowhere:2"], ["--mix nowhere:2", "unknown scenario 'nowhere'"]),
+        (["--mix", "forest_n12:0"], ["--mix forest_n12:0", "integer >= 1"]),
+        (
+            ["--mix", "forest_n12:2", "--env", '{"num_neighbors": null}'],
+            ["--mix forest_n12", "12 quadrotors observe", "same neighbour and obstacle slots"],
+        ),
         (["--eval-scenarios", "wall,nowhere"], ["--eval-scenarios 'nowhere'", "unknown scenario"]),
         (["--out", str(afile)], [f"--out '{afile}'", "is a file, not a directory"]),
         (["--out", str(afile / "run")], [f"--out '{afile / 'run'}'", f"is under '{afile}', which is a file"]),
@@ -101,3 +108,22 @@ def test_training_leaves_the_defaults_as_they_were(tmp_path):
         hyper={"learning_starts": 0, "buffer_size": 100, "batch_size": 8},
     )
     assert DEFAULTS == before
+
+
+def test_a_mixed_run_trains_formations_of_several_sizes(tmp_path):
+    import json
+
+    from baselines.train_sb3 import train
+
+    meta = train(
+        "ppo",
+        "paper_obstacle",
+        2 * 8 * (2 * 3 + 6),
+        str(tmp_path / "mix"),
+        num_envs=2,
+        progress=False,
+        hyper={"n_steps": 8, "batch_size": 24, "n_epochs": 1},
+        mix=[("families_mix_n6", 1)],
+    )
+    assert meta["slots"] == 2 * 3 + 6 and meta["mix"] == [["families_mix_n6", 1]]
+    assert json.loads((tmp_path / "mix" / "model.json").read_text())["mix"] == [["families_mix_n6", 1]]
