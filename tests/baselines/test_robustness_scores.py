@@ -51,7 +51,10 @@ def test_one_cell_by_two_routes():
         assert res[a] == res[b], (a, b)
 
 
-@pytest.mark.parametrize("label,pol", [("cf_forest_strong_wind", "apf_los"), ("forest, noise 4x", "apf")])
+@pytest.mark.parametrize(
+    "label,pol",
+    [("cf_forest_strong_wind", "apf_los"), ("forest, noise 4x", "apf"), ("cf_paper", refs.RANDOMISED_MODEL)],
+)
 def test_published_robustness_cells_reproduce(label, pol):
     sec = _published()["robustness"]
     got = refs.compute_cells([pol], {label: sec["cells"][label]}, sec["episodes"])[label][pol]

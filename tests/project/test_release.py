@@ -56,7 +56,9 @@ def test_shipped_model_is_package_data():
     patterns = PYPROJECT["tool"]["setuptools"]["package-data"]["baselines"]
     models = ROOT / "baselines" / "models"
     for f in (
-        f"{stem}{ext}" for stem in ("ppo_apf_residual", "ppo_position") for ext in (".zip", ".json", ".obs_norm.npz")
+        f"{stem}{ext}"
+        for stem in ("ppo_apf_residual", "ppo_position", "ppo_apf_residual_randomised")
+        for ext in (".zip", ".json", ".obs_norm.npz")
     ):
         assert (models / f).exists()
         assert any((models / f).match(p.split("/")[-1]) and p.startswith("models/") for p in patterns), f
