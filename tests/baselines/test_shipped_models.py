@@ -1,0 +1,69 @@
+"""The shipped policies beside ``ppo_apf_residual`` (docs/training.md): the APF-free one
+(``baselines/models/ppo_position.zip``), whose action is the ``position`` setpoint alone, and the
+one trained under disturbance (``ppo_apf_residual_randomised.zip``, on ``train_traps_randomised``).
+Each loads with its own settings and flies without NaN."""
+
+import os
+
+import numpy as np
+
+from baselines.reference_scores import RANDOMISED_MODEL, SHIPPED_MODEL
+from baselines.sb3_policy import NOT_CARRIED, SB3Policy, load_meta
+from formation_env import make_config
+from formation_env.core import FormationCore
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+MODEL = os.path.join(ROOT, "baselines", "models", "ppo_position.zip")
+
+
+def fly_without_nan(policy, core, obs, steps=30):
+    """``steps`` agent steps of ``policy`` (3 s of the 35 s episode): actions within [-1, 1],
+    observations and rewards finite. Returns the last step's result."""
+    for _ in range(steps):
+        actions = policy.act(obs)
+        assert actions.shape == (core.num_envs, core.num_agents, 3) and np.all(np.abs(actions) <= 1.0)
+        out = core.step(actions)
+        obs = out.obs
+        assert np.isfinite(obs).all() and np.isfinite(out.reward).all()
+    return out
+
+
+def test_position_model_has_no_apf_in_the_loop():
+    env = load_meta(MODEL)["env"]
+    assert env["action_type"] == "position"
+    cfg = make_config("paper_obstacle", **env)
+    # The observation table of formation_env/observations.py: 16 own entries, 7 per neighbour
+    # slot, 4 per obstacle slot, and no guidance entries (those are apf_residual's).
+    assert cfg.observation_layout.dim == 16 + 7 * env["num_neighbors"] + 4 * env["num_obstacles_observed"]
+    assert not cfg.observation_layout.guidance
+
+
+def test_position_model_flies_without_nan():
+    cfg = make_config("paper_obstacle", **load_meta(MODEL)["env"])
+    policy = SB3Policy(MODEL, cfg)
+    core = FormationCore(cfg, num_envs=2)
+    obs = core.reset(seeds=[10_000, 10_001])
+    # At reset the quadrotors are 1.7-2.8 m from their slots: the setpoint the action asks for
+    # (action x position_range, formation_env/actions.py) points towards the slot.
+    error = obs[..., 0:3].astype(np.float64)
+    setpoint = policy.act(obs) * np.array([cfg.position_range[0], cfg.position_range[0], cfg.position_range[1]])
+    cosine = (setpoint * error).sum(-1) / (np.linalg.norm(setpoint, axis=-1) * np.linalg.norm(error, axis=-1))
+    assert np.all(np.linalg.norm(error, axis=-1) > 1.0) and np.all(cosine > 0.5), cosine
+    assert fly_without_nan(policy, core, obs).active.all()  # no quadrotor lost on the open stretch
+
+
+def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario():
+    meta, shipped = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), load_meta(os.path.join(ROOT, SHIPPED_MODEL))
+    assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
+    # The same action, observation and residual settings (the shipped model's JSON predates NOT_CARRIED).
+    assert meta["env"] == {k: v for k, v in shipped["env"].items() if k not in NOT_CARRIED}
+    assert meta["training_reward"] == shipped["training_reward"]
+    assert meta["hyperparameters"] == shipped["hyperparameters"]
+
+
+def test_randomised_model_flies_the_randomised_crazyflie_without_nan():
+    path = os.path.join(ROOT, RANDOMISED_MODEL)
+    cfg = make_config("cf_forest_randomised", **load_meta(path)["env"])
+    assert cfg.airframe == "crazyflie" and cfg.randomisation.active and cfg.sensing is not None
+    core = FormationCore(cfg, num_envs=2)
+    fly_without_nan(SB3Policy(path, cfg), core, core.reset(seeds=[10_000, 10_001]))
