@@ -6,6 +6,9 @@
     venv = make_vec_env(num_envs=16, scenario="paper_obstacle")   # 16 formations x 3 quadrotors = 48 slots
     PPO("MlpPolicy", venv).learn(100_000)
 
+Formations of several sizes train side by side through :func:`make_mixed_vec_env` (a
+:class:`MixedVecEnv` of one such VecEnv per size, their slots one after the other).
+
 Slot ``k`` is agent ``k % N`` of environment ``k // N``; every slot sees its agent's own
 observation and acts for it, so one policy drives every quadrotor. SB3 semantics: the env resets
 in the same step (the observation returned for a finished slot is its next episode's first),
@@ -329,7 +332,7 @@ def make_vec_env(
 
 def make_mixed_vec_env(parts: Sequence[tuple[str, int]], dead_agent: str = "absorb", **config: Any) -> MixedVecEnv:
     """A :class:`MixedVecEnv` of ``parts``, ``(scenario, formations)`` pairs (e.g. ``[("train_traps", 32),
-    ("families_mix_n6", 8), ("forest_n12", 4)]``), each with the same ``config`` overrides."""
+    ("forest_6", 8), ("forest_n12", 4)]``, with ``num_neighbors=2``), each with the same ``config`` overrides."""
     built = []
     for k, part in enumerate(parts):
         if not (isinstance(part, (tuple, list)) and len(part) == 2 and isinstance(part[0], str)):

@@ -74,3 +74,18 @@ def test_the_section_renders():
     for label in ref["robustness"]["cells"]:
         assert f"| {label} | " in text
     assert "collapses under disturbance" in text
+    name = refs.policy_label(refs.RANDOMISED_MODEL)
+    assert f"Where {name} keeps clearly more quadrotors than APF + PD" in text
+
+
+def test_fewer_collided_needs_the_intervals_apart():
+    def by(model, apf):
+        return {
+            "m": {"agents_collided": dict(zip(("mean", "low", "high"), model))},
+            "apf": {"agents_collided": dict(zip(("mean", "low", "high"), apf))},
+        }
+
+    assert refs.fewer_collided(by((0.2, 0.1, 0.3), (0.9, 0.7, 1.1)), "m", "apf") == "0.20 against 0.90"
+    assert refs.fewer_collided(by((0.2, 0.1, 0.75), (0.9, 0.7, 1.1)), "m", "apf") == ""  # overlapping
+    assert refs.fewer_collided(by((0.9, 0.7, 1.1), (0.2, 0.1, 0.3)), "m", "apf") == ""  # more, not fewer
+    assert refs.fewer_collided({"apf": {}}, "m", "apf") == ""  # not flown
