@@ -347,6 +347,8 @@ def check_settings(s: dict[str, Any]) -> None:
 
 def _check_mix_spaces(scenario: str, mixed: Sequence[str], env: dict[str, Any]) -> None:
     """The parts of a mixed run observe alike: one policy, one observation space."""
+    if not mixed:
+        return
     dim = make_config(scenario, **env).observation_layout.dim
     for name in mixed:
         cfg = make_config(name, **env)
