@@ -312,7 +312,7 @@ def check_settings(s: dict[str, Any]) -> None:
                 "checkpoint_every": " (0: no checkpoints)",
             }.get(key, "")
             raise ValueError(f"--{key.replace('_', '-')} {v!r}: must be {rng}{zero}")
-    for part in s.get("mix", []):
+    for part in s["mix"]:
         scenario, formations = part
         if scenario not in scenario_names():
             raise ValueError(f"--mix {scenario}:{formations}: unknown scenario {scenario!r}; valid: {scenario_names()}")
@@ -332,30 +332,27 @@ def check_settings(s: dict[str, Any]) -> None:
         json.dumps(env)
     except TypeError as e:
         raise ValueError(f"--env {s['env_overrides']!r}: must be JSON values ({e})") from None
-    mixed = [scenario for scenario, _ in s.get("mix", [])]
+    mixed = [scenario for scenario, _ in s["mix"]]
     names = dict.fromkeys([s["scenario"], *mixed, *s["eval_scenarios"]])
     checks = [("--env", s["env_overrides"], name, env) for name in names]
     if s["reward"]:
         checks.append(("--reward", s["reward"], s["scenario"], {**env, "reward": s["reward"]}))
+    configs = {}
     for flag, given, name, config in checks:
         try:
-            make_config(name, **config)
+            cfg = make_config(name, **config)
         except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as e:
             raise ValueError(f"{flag} {json.dumps(given)} (on {name}): {e}") from None
-    _check_mix_spaces(s["scenario"], mixed, env)
-
-
-def _check_mix_spaces(scenario: str, mixed: Sequence[str], env: dict[str, Any]) -> None:
-    """The parts of a mixed run observe alike: one policy, one observation space."""
-    if not mixed:
-        return
-    dim = make_config(scenario, **env).observation_layout.dim
+        if flag == "--env":
+            configs[name] = cfg
+    # The parts of a mixed run observe alike: one policy, one observation space.
+    dim = configs[s["scenario"]].observation_layout.dim
     for name in mixed:
-        cfg = make_config(name, **env)
+        cfg = configs[name]
         if cfg.observation_layout.dim != dim:
             raise ValueError(
                 f"--mix {name}: its {cfg.num_agents} quadrotors observe {cfg.observation_layout.dim} entries, "
-                f"--scenario {scenario}'s {dim}: give every part the same neighbour and obstacle slots "
+                f"--scenario {s['scenario']}'s {dim}: give every part the same neighbour and obstacle slots "
                 '(--env \'{"num_neighbors": 2, "num_obstacles_observed": 8}\')'
             )
 
@@ -404,6 +401,8 @@ def read_checkpoint(path: str) -> dict[str, Any]:
             f"{path}: checkpoint format {state.get('format') if isinstance(state, dict) else None!r};"
             f" this version reads format {CHECKPOINT_FORMAT}"
         )
+    if isinstance(state.get("settings"), dict):
+        state["settings"].setdefault("mix", [])  # written before --mix: no mixed parts
     return state
 
 
@@ -452,7 +451,7 @@ class _Run:
                 "timesteps": int(model.num_timesteps),
                 "seed": s["seed"],
                 "num_envs": s["num_envs"],
-                **({"mix": s["mix"]} if s.get("mix") else {}),
+                **({"mix": s["mix"]} if s["mix"] else {}),
                 "slots": venv.num_envs,
                 "threads": s["threads"],
                 "training_seconds": self.seconds(),
@@ -778,8 +777,8 @@ def _train(
     )  # the code this session runs
     if checkpoint is None:
         inner: VecEnv
-        if s.get("mix"):
-            parts = [(s["scenario"], s["num_envs"]), *((scen, n) for scen, n in s["mix"])]
+        if s["mix"]:
+            parts = [(s["scenario"], s["num_envs"]), *map(tuple, s["mix"])]
             inner = make_mixed_vec_env(parts, **train_settings)
         else:
             inner = make_vec_env(s["num_envs"], s["scenario"], **train_settings)
@@ -872,7 +871,7 @@ _RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "checkpoint_every": lambda s: s["checkpoint_every"],
     "threads": lambda s: s["threads"],
     "max_minutes": lambda s: s["max_minutes"],
-    "mix": lambda s: s.get("mix", []),
+    "mix": lambda s: s["mix"],
     "reward": lambda s: s["reward"],
     "hyper": lambda s: s["hyper"],
     "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],

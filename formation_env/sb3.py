@@ -73,6 +73,12 @@ _EMPTY_INFO = _SharedInfo()
 _DORMANT_INFO = _SharedInfo(active=False)
 
 
+def _seed_or_fresh(seed: int | None) -> int:
+    """``seed`` checked, or a fresh one from the OS's entropy for ``None``."""
+    checked = V.seed(seed)
+    return int(np.random.default_rng().integers(0, 2**31 - 1)) if checked is None else checked
+
+
 class AgentSlot:
     """What ``get_attr``, ``set_attr`` and ``env_method`` reach for one slot of the VecEnv."""
 
@@ -145,9 +151,13 @@ class FormationVecEnv(VecEnv):
     def step_wait(self):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        b, n = self.num_formations, self.agents_per_env
         a = check_batch_actions(self._actions, (self.num_envs, self.core.action_dim))
         self._actions = None
+        return self._step(a)
+
+    def _step(self, a: NDArray[np.float64]):
+        """:meth:`step_wait` of the checked actions ``a`` (slots, A)."""
+        b, n = self.num_formations, self.agents_per_env
         r = self.core.step(a.reshape(b, n, -1))
         obs = r.obs.reshape(self.num_envs, -1)
         rewards = r.reward.reshape(-1).astype(np.float32)
@@ -196,9 +206,7 @@ class FormationVecEnv(VecEnv):
     # -------------------------------------------------------------- seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seeds for the next reset: environment ``b`` gets ``seed + b`` (all its slots report it)."""
-        seed = V.seed(seed)
-        if seed is None:
-            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        seed = _seed_or_fresh(seed)
         self._seeds = [seed + k // self.agents_per_env for k in range(self.num_envs)]
         return self._seeds
 
@@ -270,7 +278,7 @@ class MixedVecEnv(VecEnv):
         a, self._actions = self._actions, None
         obs, rewards, dones, infos = [], [], [], []
         for p, lo, hi in zip(self.parts, self._bounds[:-1], self._bounds[1:]):
-            o, r, d, i = p.step(a[lo:hi])
+            o, r, d, i = p._step(a[lo:hi])  # checked above, as a whole
             obs.append(o)
             rewards.append(r)
             dones.append(d)
@@ -278,9 +286,7 @@ class MixedVecEnv(VecEnv):
         return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        seed = V.seed(seed)
-        if seed is None:
-            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        seed = _seed_or_fresh(seed)
         out: list[int | None] = []
         formations = 0
         for p in self.parts:
