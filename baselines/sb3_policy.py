@@ -65,7 +65,7 @@ ALGOS = ("ppo", "sac")
 _ALGO_MARKERS = {"ppo": ("n_epochs", "gae_lambda", "clip_range"), "sac": ("tau", "buffer_size", "target_entropy")}
 
 
-def _sha256(path: str) -> dict[str, Any]:
+def file_digest(path: str) -> dict[str, Any]:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -97,9 +97,9 @@ def save_model(model: Any, path: str, meta: dict[str, Any], obs_norm: tuple[NDAr
 
 def write_meta(model_path: str, meta: dict[str, Any]) -> None:
     """(Re)write the JSON of the model at ``model_path``, atomically, with its files' digests."""
-    files = {"model": _sha256(model_path)}
+    files = {"model": file_digest(model_path)}
     if os.path.exists(norm_path(model_path)):
-        files["obs_norm"] = _sha256(norm_path(model_path))
+        files["obs_norm"] = file_digest(norm_path(model_path))
     atomic_write_json(meta_path(model_path), {**meta, "files": files})
 
 
@@ -157,7 +157,7 @@ def check_model_files(model_path: str) -> tuple[dict[str, Any], tuple[NDArray, N
         if part in files:
             if not os.path.isfile(path):
                 raise ModelFileNotFoundError(f"{path}: missing (its JSON {meta_path(model_path)} lists it)")
-            if _sha256(path) != files[part]:
+            if file_digest(path) != files[part]:
                 raise ModelFileError(
                     f"{path}: does not match the size and sha256 that {meta_path(model_path)} "
                     "records (files of two different saves?)"

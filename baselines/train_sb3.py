@@ -261,10 +261,12 @@ def make_settings(
     reward: dict | None = None,
     max_minutes: float = 0.0,
     mix: Sequence[tuple[str, int]] = (),
+    init_from: str = "",
 ) -> dict[str, Any]:
     """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked. ``mix``:
     more ``(scenario, formations)`` parts beside ``scenario``'s ``num_envs`` formations (formations
-    of other sizes, :func:`formation_env.sb3.make_mixed_vec_env`)."""
+    of other sizes, :func:`formation_env.sb3.make_mixed_vec_env`); ``init_from``: a saved model
+    whose parameters and observation statistics the run starts from (:func:`start_from_model`)."""
     settings = dict(
         algo=algo,
         scenario=scenario,
@@ -278,6 +280,7 @@ def make_settings(
         threads=threads,
         max_minutes=max_minutes,
         mix=[list(part) for part in mix],
+        init_from=str(init_from),
         env_overrides=dict(env_overrides or {}),
         hyper=dict(hyper or {}),
         reward=dict(reward or {}),
@@ -287,8 +290,11 @@ def make_settings(
     return json.loads(json.dumps(settings))  # as a checkpoint gives them back: lists, plain numbers
 
 
-def check_settings(s: dict[str, Any]) -> None:
-    """Raise ValueError naming the first setting (by its CLI flag), its value and what is valid."""
+def check_settings(s: dict[str, Any], resuming: bool = False) -> None:
+    """Raise ValueError naming the first setting (by its CLI flag), its value and what is valid.
+
+    ``resuming``: the run goes on from a checkpoint, which holds the model, so ``--init-from``'s
+    file is not read again (it may have moved since)."""
     if s["algo"] not in DEFAULTS:
         raise ValueError(f"--algo {s['algo']!r}: unknown; valid: {sorted(DEFAULTS)}")
     for name in [s["scenario"], *s["eval_scenarios"]]:
@@ -355,6 +361,49 @@ def check_settings(s: dict[str, Any]) -> None:
                 f"--scenario {s['scenario']}'s {dim}: give every part the same neighbour and obstacle slots "
                 '(--env \'{"num_neighbors": 2, "num_obstacles_observed": 8}\')'
             )
+    if s["init_from"] and not resuming:
+        check_init_model(s["init_from"], s["algo"], configs[s["scenario"]])
+
+
+def check_init_model(path: str, algo: str, cfg: Any) -> dict[str, Any]:
+    """The JSON of ``--init-from``'s model, checked against the run: every file whole
+    (:func:`baselines.sb3_policy.check_model_files`), the same algorithm, every setting its spaces
+    depend on (``SPACE_KEYS``) as the model has it, and the same observation size. Raises
+    ValueError naming the flag and the mismatch."""
+    from baselines.sb3_policy import SPACE_KEYS, ModelFileError, check_model_files
+
+    flag = f"--init-from {path!r}"
+    try:
+        meta, _ = check_model_files(path)
+    except (ModelFileError, OSError) as e:  # a missing file is a ModelFileNotFoundError, an OSError
+        raise ValueError(f"{flag}: {e}") from None
+    if meta["algo"] != algo:
+        raise ValueError(f"{flag}: a {meta['algo'].upper()} model; the run trains --algo {algo}")
+    theirs = {k: v for k, v in meta["env"].items() if k in SPACE_KEYS}
+    mine = to_dict(cfg)
+    differ = {k: v for k, v in theirs.items() if json.dumps(v) != json.dumps(mine.get(k))}
+    if differ:
+        key = next(iter(differ))
+        flags = {k: v for k, v in theirs.items() if k != "action_type"}
+        raise ValueError(
+            f"{flag}: the model has {key}={json.dumps(differ[key])}, the run {json.dumps(mine.get(key))}; "
+            f"train with the model's settings: --action-type {theirs.get('action_type', cfg.action_type)} "
+            f"--env '{json.dumps(flags)}'"
+        )
+    shape = _observation_shape(path)
+    if shape != (cfg.observation_layout.dim,):
+        raise ValueError(
+            f"{flag}: observes {shape} entries; the run's {cfg.num_agents} quadrotors observe "
+            f"({cfg.observation_layout.dim},)"
+        )
+    return meta
+
+
+def _observation_shape(path: str) -> tuple[int, ...]:
+    """The observation shape an SB3 zip records (its ``data`` member), without loading torch's part."""
+    with zipfile.ZipFile(path) as z:
+        data = json.loads(z.read("data"))
+    return tuple(data["observation_space"]["_shape"])
 
 
 def git_commit() -> str:
@@ -403,6 +452,7 @@ def read_checkpoint(path: str) -> dict[str, Any]:
         )
     if isinstance(state.get("settings"), dict):
         state["settings"].setdefault("mix", [])  # written before --mix: no mixed parts
+        state["settings"].setdefault("init_from", "")  # and before --init-from: a fresh start
     return state
 
 
@@ -431,6 +481,7 @@ class _Run:
         self.seconds_before: float = state.get("training_seconds", 0.0)
         self.sessions: list[dict[str, Any]] = state.get("sessions", [])
         self.last_checkpoint = int(state.get("num_timesteps", 0))
+        self.init_from: dict[str, Any] | None = state.get("init_from")  # the model the run started from
         self.t0 = time.perf_counter()
         self.cfg = make_config(settings["scenario"], **{**ENV_DEFAULTS, **settings["env_overrides"]})
 
@@ -452,6 +503,7 @@ class _Run:
                 "seed": s["seed"],
                 "num_envs": s["num_envs"],
                 **({"mix": s["mix"]} if s["mix"] else {}),
+                **({"init_from": self.init_from} if self.init_from else {}),
                 "slots": venv.num_envs,
                 "threads": s["threads"],
                 "training_seconds": self.seconds(),
@@ -487,6 +539,7 @@ def write_checkpoint(run: _Run, model, venv, complete: bool = False) -> str:
         "next_eval": run.next_eval,
         "training_seconds": run.seconds(),
         "sessions": run.sessions,
+        **({"init_from": run.init_from} if run.init_from else {}),
     }
     buf = io.BytesIO()
     model.save(buf)
@@ -593,6 +646,46 @@ def _restore(path: str, run: _Run, cls, out: str):
             {**run.partial_meta(), "selected_at": best["timesteps"], "selected_score": best["score"]},
         )
     return model, venv
+
+
+def start_from_model(model, venv, path: str) -> dict[str, Any]:
+    """Give a new run the parameters of the saved model at ``path`` (a fine-tuning start) and
+    return what ``model.json`` records of it (path, steps, file digests).
+
+    The policy's (and for SAC the critics' and the entropy coefficient's) tensors are copied; the
+    optimiser starts afresh. The observation statistics are the model's, weighted by the steps it
+    trained (``VecNormalize`` goes on updating them, so the inputs the policy learnt do not jump
+    at the first rollout). Checked first (:func:`check_init_model`); the spaces must be equal."""
+    import torch
+
+    from baselines.sb3_policy import file_digest, load_model
+
+    src, meta, obs_norm = load_model(path)
+    for space in ("observation_space", "action_space"):
+        if getattr(src, space) != getattr(model, space):
+            raise ValueError(
+                f"--init-from {path!r}: its {space} {getattr(src, space)} is not the run's {getattr(model, space)}"
+            )
+    theirs, mine = src.policy.state_dict(), model.policy.state_dict()
+    shapes = {k: tuple(v.shape) for k, v in theirs.items()}
+    differ = [
+        k for k in sorted(set(shapes) | set(mine)) if shapes.get(k) != (tuple(mine[k].shape) if k in mine else None)
+    ]
+    if differ:
+        k = differ[0]
+        raise ValueError(
+            f"--init-from {path!r}: its network is not the run's ({k}: {shapes.get(k)} in the model, "
+            f"{tuple(mine[k].shape) if k in mine else None} in the run); give --hyper the model's policy_kwargs, "
+            f"{json.dumps(meta.get('hyperparameters', {}).get('policy_kwargs'))}"
+        )
+    model.policy.load_state_dict(theirs)
+    if getattr(src, "log_ent_coef", None) is not None and getattr(model, "log_ent_coef", None) is not None:
+        with torch.no_grad():
+            model.log_ent_coef.copy_(src.log_ent_coef)
+    if obs_norm is not None:
+        venv.obs_rms.mean, venv.obs_rms.var = (np.array(a, dtype=np.float64) for a in obs_norm)
+        venv.obs_rms.count = float(max(int(meta.get("timesteps", 0)), 1))
+    return {"path": path, "timesteps": meta.get("timesteps"), "model": file_digest(path)}
 
 
 def hyperparameters(algo: str, hyper: dict[str, Any]) -> dict[str, Any]:
@@ -704,8 +797,10 @@ def train(
     reward: dict | None = None,
     max_minutes: float = 0.0,
     mix: Sequence[tuple[str, int]] = (),
+    init_from: str = "",
 ) -> dict[str, Any]:
-    """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values only."""
+    """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values
+    only; ``init_from``, a saved model to start from (fine-tuning)."""
     settings = make_settings(
         algo,
         scenario,
@@ -723,6 +818,7 @@ def train(
         reward,
         max_minutes,
         mix,
+        init_from,
     )
     check_out(out)
     if list_checkpoints(out):
@@ -746,7 +842,7 @@ def resume(out: str, progress: bool = True, checkpoint: tuple[str, dict[str, Any
                 return json.load(f)
         except (OSError, ValueError) as e:
             raise ValueError(f"--resume {out!r}: the run is complete but its model.json does not load ({e})") from None
-    check_settings(state["settings"])
+    check_settings(state["settings"], resuming=True)
     print(f"resuming {out} from {os.path.basename(path)} ({state['num_timesteps']:,} steps)", file=sys.stderr)
     return _train(state["settings"], out, progress, (path, state))
 
@@ -793,6 +889,8 @@ def _train(
             tensorboard_log=os.path.join(out, "tb"),
             **params,
         )
+        if s["init_from"]:
+            run.init_from = start_from_model(model, venv, s["init_from"])
     else:
         try:
             model, venv = _restore(checkpoint[0], run, cls, out)
@@ -872,6 +970,7 @@ _RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "threads": lambda s: s["threads"],
     "max_minutes": lambda s: s["max_minutes"],
     "mix": lambda s: s["mix"],
+    "init_from": lambda s: s["init_from"],
     "reward": lambda s: s["reward"],
     "hyper": lambda s: s["hyper"],
     "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],
@@ -938,6 +1037,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="more formations beside --scenario's --num-envs, e.g. families_mix_n6:8,forest_n12:4: formations of "
         "other sizes trained side by side (every part observes alike: fix num_neighbors in --env)",
     )
+    ap.add_argument(
+        "--init-from",
+        default="",
+        metavar="MODEL",
+        help="start from a saved model's parameters and observation statistics (fine-tuning), e.g. "
+        "baselines/models/ppo_apf_residual.zip: the same algorithm, action type and observation size",
+    )
     ap.add_argument("--no-progress", action="store_true")
     unset = object()
     args = ap.parse_args(argv, namespace=argparse.Namespace(**{a.dest: unset for a in ap._actions if a.dest != "help"}))
@@ -977,6 +1083,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             reward,
             args.max_minutes,
             mix,
+            args.init_from,
         )
     except ValueError as e:
         ap.error(str(e))
@@ -1034,6 +1141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             reward=reward,
             max_minutes=args.max_minutes,
             mix=mix,
+            init_from=args.init_from,
         )
     except (TypeError, ValueError) as e:
         ap.error(str(e))

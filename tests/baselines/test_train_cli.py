@@ -1,14 +1,34 @@
 """train_sb3's command line: every argument checked before any training, one line on stderr."""
 
+import json
+import os
+
+import numpy as np
 import pytest
 
 from baselines.train_sb3 import DEFAULTS, check_hyper, main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/<layer>/ is two below
+
+
+SHIPPED = os.path.join(ROOT, "baselines", "models", "ppo_apf_residual.zip")
+# The settings the shipped model observes and acts with (its JSON's env).
+SHIPPED_ENV = {"num_obstacles_observed": 8, "residual_base": "apf_los", "residual_gate": "diverted"}
 
 
 def bad_cases(tmp_path):
     afile = tmp_path / "afile"
     afile.write_text("not a directory")
+    shipped_env = ["--env", json.dumps(SHIPPED_ENV)]
     return [
+        (["--init-from", str(tmp_path / "none.zip")], ["--init-from", "none.zip", "no model at"]),
+        (["--init-from", str(afile)], ["--init-from", "afile", "has no", "beside it"]),
+        (["--algo", "sac", "--init-from", SHIPPED, *shipped_env], ["a PPO model; the run trains --algo sac"]),
+        (["--init-from", SHIPPED], ["the model has num_obstacles_observed=8, the run 4", '"residual_base": "apf_los"']),
+        (
+            ["--init-from", SHIPPED, "--action-type", "position", *shipped_env],
+            ['the model has action_type="apf_residual", the run "position"'],
+        ),
         (["--eval-episodes", "0"], ["--eval-episodes 0", "integer >= 1"]),
         (["--eval-every", "-1"], ["--eval-every -1", "integer >= 0", "0: no evaluation"]),
         (["--checkpoint-every", "-1"], ["--checkpoint-every -1", "integer >= 0", "0: no checkpoints"]),
@@ -127,3 +147,49 @@ def test_a_mixed_run_trains_formations_of_several_sizes(tmp_path):
     )
     assert meta["slots"] == 2 * 3 + 6 and meta["mix"] == [["families_mix_n6", 1]]
     assert json.loads((tmp_path / "mix" / "model.json").read_text())["mix"] == [["families_mix_n6", 1]]
+
+
+def test_a_run_from_a_saved_model_starts_from_its_parameters_and_statistics(tmp_path):
+    """``--init-from``: the new run's policy is the saved one, tensor for tensor, and so are the
+    observation statistics it normalises with; what the run trains from is in its model.json."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from baselines.sb3_policy import load_model
+    from baselines.train_sb3 import ENV_DEFAULTS, start_from_model, train
+    from formation_env.sb3 import make_vec_env
+
+    venv = VecNormalize(VecMonitor(make_vec_env(2, "train_traps", **ENV_DEFAULTS, **SHIPPED_ENV)))
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs=dict(net_arch=[128, 128]))
+    src, meta, (mean, var) = load_model(SHIPPED)
+    record = start_from_model(model, venv, SHIPPED)
+    theirs, mine = src.policy.state_dict(), model.policy.state_dict()
+    assert theirs.keys() == mine.keys() and all(torch.equal(theirs[k], mine[k]) for k in theirs)
+    assert np.array_equal(venv.obs_rms.mean, mean) and np.array_equal(venv.obs_rms.var, var)
+    assert venv.obs_rms.count == meta["timesteps"] and record["timesteps"] == meta["timesteps"]
+
+    small = PPO("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs=dict(net_arch=[16]))
+    with pytest.raises(
+        ValueError,
+        match=r"its network is not the run's \(action_net.weight: \(3, 128\) in the model, \(3, 16\) in the run\).*\[128, 128\]",
+    ):
+        start_from_model(small, venv, SHIPPED)
+
+    run = train(
+        "ppo",
+        "train_traps",
+        2 * 3 * 8,
+        str(tmp_path / "tuned"),
+        num_envs=2,
+        progress=False,
+        env_overrides={**ENV_DEFAULTS, **SHIPPED_ENV},
+        hyper={"n_steps": 8, "batch_size": 24, "n_epochs": 1, "learning_rate": 1e-9},
+        init_from=SHIPPED,
+    )
+    saved = json.loads((tmp_path / "tuned" / "model.json").read_text())
+    assert saved["init_from"]["path"] == SHIPPED and saved["init_from"]["timesteps"] == meta["timesteps"]
+    assert len(saved["init_from"]["model"]["sha256"]) == 64 and run["init_from"] == saved["init_from"]
+    tuned = load_model(str(tmp_path / "tuned" / "model.zip"))[0].policy.state_dict()
+    moved = max(float((tuned[k] - theirs[k]).abs().max()) for k in theirs)
+    assert 0.0 < moved < 1e-6  # trained from the shipped parameters (a vanishing step size), not afresh
