@@ -7,8 +7,6 @@ fixes the layout: training uses seeds below :data:`EVAL_SEED_BASE`, evaluation s
 
 from __future__ import annotations
 
-import math
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from functools import cache, cached_property
 from typing import Any
@@ -16,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.config import FormationConfig
+from formation_env.kernels.layouts import place_cylinders
 from formation_env.scenarios.paper import PAPER_OBSTACLES
 
 # Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below,
@@ -69,40 +68,25 @@ class ObstacleField:
         Bit for bit the numbers, their order and the layout of the plain loop (draw a candidate,
         test it, keep it or not; tests/scenarios/test_layout_streams.py has it): the candidates
         come in batches of as many as are still missing (each keeps at most one, so the plain
-        loop draws every one of them too), and each test decides as ``np.hypot(dx, dy) < limit``
-        there (:func:`_closer`), for the clear points within reach only."""
+        loop draws every one of them too), and the compiled test of each batch
+        (:func:`formation_env.kernels.layouts.place_cylinders`) decides as ``np.hypot(dx, dy) <
+        limit`` there, for the clear points and cylinders within reach only."""
         n = int(rng.integers(self.count[0], self.count[1] + 1))
         low, high, px, py, reach = self._constants
         keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
-        out: list[tuple[float, float, float]] = []  # in the order kept
-        kx: list[float] = []  # their x, ascending, and their (x, y, r) in that order
-        by_x: list[tuple[float, float, float]] = []
+        out = np.empty((n, 3))  # in the order kept
+        kx, ky, kr = np.empty(n), np.empty(n), np.empty(n)  # the same, ascending in x
         apart = (abs(low[2]) + abs(high[2]) + abs(gap)) * (1.0 + 1e-6) + 1e-9 if tries else 0.0
-        drawn = 0
-        while len(out) < n and drawn < tries:
-            k = min(n - len(out), tries - drawn)
+        kept = drawn = 0
+        while kept < n and drawn < tries:
+            k = min(n - kept, tries - drawn)
             c = _uniform(rng, low[: 3 * k], high[: 3 * k]).reshape(k, 3)  # x, y, r of each in turn
             drawn += k
-            for x, y, r in c.tolist():
-                # Each test only on what lies within reach along x: the start positions and
-                # destination slots, then the cylinders kept (the others are farther than the
-                # limit by a margin far above any rounding).
-                w = reach + 1e-9 * abs(x)
-                near = range(bisect_left(px, x - w), bisect_right(px, x + w))
-                if any(_closer(px[i] - x, py[i] - y, r + keep) for i in near):
-                    continue
-                w = apart + abs(r) + 1e-9 * abs(x)
-                near = range(bisect_left(kx, x - w), bisect_right(kx, x + w))
-                if any(_closer(by_x[i][0] - x, by_x[i][1] - y, r + by_x[i][2] + gap) for i in near):
-                    continue
-                out.append((x, y, r))
-                i = bisect_right(kx, x)
-                kx.insert(i, x)
-                by_x.insert(i, (x, y, r))
-        return np.array(out, dtype=np.float64).reshape(-1, 3)
+            kept = place_cylinders(c, px, py, reach, keep, gap, apart, out, kx, ky, kr, kept)
+        return out[:kept]
 
     @cached_property
-    def _constants(self) -> tuple[np.ndarray, np.ndarray, list[float], list[float], float]:
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
         """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates), the clear
         points' x and y in order of x, and the reach in x beyond which none can be in the way."""
         x0, x1, y0, y1 = (float(v) for v in self.region)
@@ -113,7 +97,7 @@ class ObstacleField:
         pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
         pts = pts[np.argsort(pts[:, 0], kind="stable")]
         reach = (abs(r0) + abs(r1) + abs(float(self.keep_clear))) * (1.0 + 1e-6) + 1e-9
-        return low, high, pts[:, 0].tolist(), pts[:, 1].tolist(), reach
+        return low, high, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), reach
 
 
 def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -136,15 +120,6 @@ def _uniform_is_affine() -> bool:
     a = np.random.default_rng(1).uniform(low, high)
     b = low + (high - low) * np.random.default_rng(1).random(4096)
     return bool(np.array_equal(a, b))
-
-
-def _closer(dx: float, dy: float, limit: float) -> bool:
-    """``np.hypot(dx, dy) < limit``, decided on ``math.hypot`` (both within an ulp of the exact
-    distance: IEEE 754 hypot, CPython's mathmodule.c) unless it lies that close to ``limit``."""
-    h = math.hypot(dx, dy)
-    if abs(h - limit) > 1e-9 * abs(limit) + 1e-300:
-        return h < limit
-    return bool(np.hypot(dx, dy) < limit)
 
 
 def _clear_points(n: int, formation: str, spacing: float) -> tuple:

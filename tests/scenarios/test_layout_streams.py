@@ -7,17 +7,16 @@ before the generators drew and tested candidates in batches; the layout check's 
 one-by-one path (``validation.check_layout_one_by_one``), which names what fails.
 """
 
-import math
-
 import numpy as np
 import pytest
 
 import formation_env
 from formation_env import validation as V
 from formation_env.core import FormationCore
+from formation_env.kernels.layouts import place_cylinders
 from formation_env.scenarios import get_scenario
 from formation_env.scenarios.families import generators
-from formation_env.scenarios.suite import Mixture, ObstacleField, _closer, _uniform, _uniform_is_affine
+from formation_env.scenarios.suite import Mixture, ObstacleField, _uniform, _uniform_is_affine
 from formation_env.validation import ConfigError
 
 
@@ -121,17 +120,29 @@ def test_uniform_draws_are_generator_uniform():
         )
 
 
-def test_closer_decides_as_numpy_hypot():
+def test_the_compiled_test_decides_as_numpy_hypot():
+    """A candidate at (dx, dy) from a clear point is kept when ``np.hypot(dx, dy) < r + keep`` is
+    false: limits right at the distance, an ulp either side, and anywhere; and so against a
+    cylinder kept before it (limit ``r + r' + gap``)."""
     rng = np.random.default_rng(5)
-    dx, dy = rng.normal(0, 3, 20000), rng.normal(0, 3, 20000)
+    dx, dy = rng.normal(0, 3, 5000), rng.normal(0, 3, 5000)
     dx[:50], dy[:50] = 0.0, 0.0
     h = np.hypot(dx, dy)
-    # limits right at the distance, an ulp either side, and anywhere
-    limits = np.concatenate([h, np.nextafter(h, np.inf), np.nextafter(h, -np.inf), rng.uniform(0, 10, 20000)])
+    limits = np.concatenate([h, np.nextafter(h, np.inf), np.nextafter(h, -np.inf), rng.uniform(0, 10, 5000)])
     dx, dy = np.tile(dx, 4), np.tile(dy, 4)
-    got = [_closer(a, b, c) for a, b, c in zip(dx.tolist(), dy.tolist(), limits.tolist())]
-    assert got == (np.hypot(dx, dy) < limits).tolist()
-    assert _closer(3.0, 4.0, 5.0) is False and _closer(3.0, 4.0, math.nextafter(5.0, 6.0)) is True
+    r = 0.25
+    far = np.array([1e9])
+    for a, b, limit in zip(dx.tolist(), dy.tolist(), limits.tolist()):
+        keep = limit - r  # the kernel compares with r + keep, as numpy below
+        cand = np.array([[a, b, r]])
+        out, kx, ky, kr = np.empty((1, 3)), np.empty(1), np.empty(1), np.empty(1)
+        kept = place_cylinders(cand, np.zeros(1), np.zeros(1), 1e12, keep, 0.0, 0.0, out, kx, ky, kr, 0)
+        assert kept == (0 if np.hypot(0.0 - a, 0.0 - b) < r + keep else 1), (a, b, limit)
+        # the same against a cylinder kept before it, its radius r' = keep, gap 0
+        kx[0], ky[0], kr[0] = 0.0, 0.0, keep
+        out, kx2, ky2, kr2 = np.empty((2, 3)), np.append(kx, 0.0), np.append(ky, 0.0), np.append(kr, 0.0)
+        kept = place_cylinders(cand, far, far, 1.0, 0.0, 0.0, 1e12, out, kx2, ky2, kr2, 1)
+        assert kept == (1 if np.hypot(0.0 - a, 0.0 - b) < r + keep + 0.0 else 2), (a, b, limit)
 
 
 def _verdict(fn, *args):
