@@ -341,12 +341,13 @@ def _check_consistency(c: FormationConfig) -> None:
         raise ConfigError(
             f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most {V.MAX_SUBSTEPS}"
         )
-    if c.sensing.observation_substeps >= c.substeps:
-        raise ConfigError(
-            f"sensing.observation_substeps={c.sensing.observation_substeps} physics steps must be fewer than an "
-            f"agent step's (ctrl_dt / sim_dt = {c.substeps}); valid: 0 to {c.substeps - 1}, and whole agent steps "
-            "more as observation_latency"
-        )
+    for part in ("observation", "action"):
+        r = getattr(c.sensing, f"{part}_substeps")
+        if r >= c.substeps:
+            raise ConfigError(
+                f"sensing.{part}_substeps={r} physics steps must be fewer than an agent step's (ctrl_dt / "
+                f"sim_dt = {c.substeps}); valid: 0 to {c.substeps - 1}, and whole agent steps more as {part}_latency"
+            )
     if c.max_steps < 1:
         raise ConfigError(f"episode_seconds ({c.episode_seconds}) is shorter than one agent step (ctrl_dt {dt} s)")
     if c.max_steps > V.MAX_EPISODE_STEPS:

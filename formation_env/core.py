@@ -38,11 +38,14 @@ from formation_env.kernels.records import (
     FLAG_OBSTACLE,
     FLAGS_COLLIDED,
     FLAGS_CRASHED,
+    POSITION,
     REAL_CLEARANCE,
     REAL_REWARD,
     REAL_ROWS,
     REAL_SLOT_ERROR,
     REAL_TERMS,
+    SETPOINT,
+    Command,
     Episode,
     Formation,
     Rules,
@@ -163,6 +166,15 @@ class FormationCore:
         self._bind_records()
         self._all_reset = False  # whether every environment has been reset once (has a generator)
         self._min_clearance, self._min_z = np.empty(b * n), np.empty(b * n)
+        # The same, over the physics steps flown on the earlier action (sensing's action_substeps).
+        self._min_before = (
+            (np.empty(b * n), np.empty(b * n)) if c.sensing.action_substeps else (np.empty(0), np.empty(0))
+        )
+        # A setpoint relative to the quadrotor (POSITION) keeps, past the next step's start until
+        # action_substeps switches to the next action, the absolute target it had where it took
+        # over: the earlier action is flown as that SETPOINT (x, y, z, zero velocity and yaw).
+        relative = c.sensing.action_substeps and self._command.mode == POSITION
+        self._held_setpoint = np.zeros((b * n, 7)) if relative else None
         self._action_cache = self.action.new_cache(b, n, self.layout)
         # Noise, bias and latency of the observations and actions (None: exact and immediate).
         self._sensing = (
@@ -284,6 +296,8 @@ class FormationCore:
                 self.slot_of[e] = assign_slots(start[k, :, X : Y + 1], slots0)
                 self.agent_offsets[e] = self.offsets[self.slot_of[e], :2]
         self.state[idx] = start
+        if self._held_setpoint is not None:  # the hold (a setpoint at the quadrotor) from the start
+            self._held_setpoint.reshape(b, n, 7)[idx, :, :3] = start[:, :, POS]
         self.alive[idx] = True
         self.steps[idx] = 0
         self._acc[:, idx] = 0.0
@@ -300,6 +314,30 @@ class FormationCore:
         full[idx] = obs
         self._obs = full
         return full
+
+    def _integrate(self, state, kernel_actions, active, first, count, capture, min_clearance, min_z, command=None):
+        """Physics steps ``first`` to ``first + count`` of this agent step under one command (the
+        action type's, unless ``command`` is given; the rotor-level airframe's wind drawn for the
+        whole agent step at its first)."""
+        command = self._command if command is None else command
+        if self.rotor_level is None:
+            return kernels.advance(
+                state,
+                kernel_actions,
+                command,
+                active,
+                self._world,
+                self._vehicle,
+                self.config.sim_dt,
+                count,
+                min_clearance,
+                min_z,
+                capture,
+            )
+        return self.rotor_level.advance(
+            state, kernel_actions, command, active, self._world, self._vehicle, min_clearance, min_z, capture,
+            first, count,
+        )  # fmt: skip
 
     def leader(self, t: NDArray | None = None) -> NDArray[np.float64]:
         """The virtual leaders' ``x, y, vx, vy`` (B, 4) at times ``t`` (B,) (default: now, from the
@@ -343,40 +381,38 @@ class FormationCore:
             V.step_actions(actions, shape, self.rngs, self.steps, self.max_steps)
             self._all_reset = True
         kernel_actions = self.action.kernel_actions(actions, self._action_cache, c)
-        if self._sensing is not None:  # the actions given action_latency steps ago
-            kernel_actions = self._sensing.act(kernel_actions)
+        before = None
+        if self._sensing is not None:  # the actions given action_latency steps (and action_substeps) ago
+            before, kernel_actions = self._sensing.act(kernel_actions)
         active = self.alive.copy()
         flat_active = active.reshape(-1)
         state = self.state.reshape(b * n, STATE_DIM)
         world = self._world
         if self._delayed is not None:  # agents that do not fly are seen where they are
             np.copyto(self._delayed[0], state)
-        if self.rotor_level is None:
-            min_clear, min_z = kernels.advance(
-                state,
-                kernel_actions,
-                self._command,
-                flat_active,
-                world,
-                self._vehicle,
-                c.sim_dt,
-                c.substeps,
-                self._min_clearance,
-                self._min_z,
-                self._delayed,
+        if before is None:
+            min_clear, min_z = self._integrate(
+                state, kernel_actions, flat_active, 0, c.substeps, self._delayed, self._min_clearance, self._min_z
             )
-        else:
-            min_clear, min_z = self.rotor_level.advance(
-                state,
-                kernel_actions,
-                self._command,
-                flat_active,
-                world,
-                self._vehicle,
-                self._min_clearance,
-                self._min_z,
-                self._delayed,
+        else:  # the earlier actions for the first action_substeps physics steps, then this step's
+            r = c.sensing.action_substeps
+            first, then = self._delayed, None
+            if self._delayed is not None and self._delayed[1] >= r:  # the observed state lies in the second part
+                first, then = None, (self._delayed[0], self._delayed[1] - r)
+            command = self._command
+            if self._held_setpoint is not None:
+                before, command = self._held_setpoint, Command(SETPOINT, command.scale, command.offset)
+            mc, mz = self._integrate(
+                state, before, flat_active, 0, r, first, self._min_before[0], self._min_before[1], command
             )
+            if self._held_setpoint is not None:  # as the kernel's POSITION command: from the state now
+                scale = self._command.scale[:3]
+                self._held_setpoint[:, :3] = state[:, :3] + np.clip(kernel_actions[:, :3], -1.0, 1.0) * scale
+            min_clear, min_z = self._integrate(
+                state, kernel_actions, flat_active, r, c.substeps - r, then, self._min_clearance, self._min_z
+            )
+            np.minimum(min_clear, mc, out=min_clear)
+            np.minimum(min_z, mz, out=min_z)
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
         # time to goal) in one compiled pass.

@@ -124,17 +124,24 @@ class RotorLevel:
         min_clearance: NDArray,
         min_z: NDArray,
         capture: tuple[NDArray, int] | None = None,
+        first: int = 0,
+        count: int | None = None,
     ):
-        """One agent step of every environment: the wind over its substeps, then the rotor-level
-        integrator (``state`` (B N, 12) and the rotor speeds advanced in place; ``capture`` as
-        for :func:`formation_env.kernels.advance`)."""
+        """Physics steps ``first`` to ``first + count`` (default: the whole agent step) of every
+        environment: the wind over the agent step's substeps (drawn at its first), then the
+        rotor-level integrator (``state`` (B N, 12) and the rotor speeds advanced in place;
+        ``capture`` as for :func:`formation_env.kernels.advance`, counted from ``first``)."""
         c = self.config
-        if self.wind_on:
+        count = c.substeps - first if count is None else count
+        if self.wind_on and first == 0:
             wind_step(self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind)
+        wind = self.wind
+        if wind.shape[1] > 1 and (first or count != c.substeps):  # the samples of these physics steps
+            wind = np.ascontiguousarray(wind[:, first : first + count])
         b, n = self.speeds.shape[:2]
-        rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), self.wind, self.physics)
+        rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), wind, self.physics)
         return kernels.advance_rotors(
-            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, c.substeps, min_clearance, min_z, capture
+            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, count, min_clearance, min_z, capture
         )
 
     def current_wind(self) -> NDArray[np.float64]:

@@ -25,10 +25,13 @@ the state at physics step ``t S - d``, ``S = ctrl_dt / sim_dt`` the physics step
 step and ``d = k_obs S + r`` (``observation_latency`` agent steps and ``observation_substeps``
 physics steps, ``0 <= r < S``): for ``r > 0`` the integrator writes the states after ``S - r``
 substeps aside and the core senses them (:mod:`formation_env.core`), and the ring here delays
-them ``k_obs`` agent steps. The action applied in step ``t`` is the one given at ``t - k_act``,
-whole agent steps (the integrator holds one command over the agent step). Until an episode has
-that many steps, the reset's observation is repeated and the applied action is the hold
-(``position``: stay; ``thrust_torque``: hover thrust, zero torques).
+them ``k_obs`` agent steps. The action applied in step ``t`` is the one given at ``t - k_act``
+(``action_latency``) from physics step ``r_act`` of the agent step on (``action_substeps``,
+``0 <= r_act < S``), the one given at ``t - k_act - 1`` before it: the core integrates the two
+parts in turn, a relative setpoint keeping the absolute target it had where it took over
+(:mod:`formation_env.core`). Until an episode has that many steps, the reset's observation is
+repeated and the applied action is the hold (``position``: stay; ``thrust_torque``: hover
+thrust, zero torques).
 
 Per episode, each quantity's two standard deviations are scaled by a factor drawn uniformly
 from ``level_range`` (part 5 of the domain randomisation), reported by
@@ -114,6 +117,7 @@ class SensingNoise:
     observation_latency: int = 0  # agent steps
     observation_substeps: int = 0  # physics steps more, fewer than an agent step's (ctrl_dt / sim_dt)
     action_latency: int = 0  # agent steps
+    action_substeps: int = 0  # physics steps more, fewer than an agent step's (ctrl_dt / sim_dt)
     level_range: tuple[float, float] = (1.0, 1.0)  # per-episode factor of every standard deviation
 
     def __post_init__(self) -> None:
@@ -129,17 +133,18 @@ class SensingNoise:
                     f"SensingNoise.{key}", getattr(self, key), 0, MAX_LATENCY, what=f"agent steps in [0, {MAX_LATENCY}]"
                 ),
             )
-        object.__setattr__(
-            self,
-            "observation_substeps",
-            V.integer(
-                "SensingNoise.observation_substeps",
-                self.observation_substeps,
-                0,
-                V.MAX_SUBSTEPS - 1,
-                what="physics steps, fewer than an agent step's (ctrl_dt / sim_dt)",
-            ),
-        )
+        for key in ("observation_substeps", "action_substeps"):
+            object.__setattr__(
+                self,
+                key,
+                V.integer(
+                    f"SensingNoise.{key}",
+                    getattr(self, key),
+                    0,
+                    V.MAX_SUBSTEPS - 1,
+                    what="physics steps, fewer than an agent step's (ctrl_dt / sim_dt)",
+                ),
+            )
         lo_hi = V.pair(
             "SensingNoise.level_range", self.level_range, 0.0, what="a (low, high) pair with 0 <= low <= high"
         )
@@ -170,7 +175,13 @@ class SensingNoise:
     @property
     def active(self) -> bool:
         """Whether the observation or the action differs from the exact, immediate one."""
-        return self.noisy or self.observation_latency > 0 or self.observation_substeps > 0 or self.action_latency > 0
+        return (
+            self.noisy
+            or self.observation_latency > 0
+            or self.observation_substeps > 0
+            or self.action_latency > 0
+            or self.action_substeps > 0
+        )
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -286,7 +297,7 @@ class Sensing:
             self._perturb(flat, idx, np.ones(len(flat), dtype=np.bool_), True)
         if self._obs_ring is not None:
             self._obs_ring[:, idx] = obs
-        if self.noise.action_latency:
+        if self.noise.action_latency or self.noise.action_substeps:
             self._unheld[idx] = True
 
     def _perturb(self, flat: NDArray[np.float32], idx: NDArray[np.int64], sensed: NDArray[np.bool_], fresh: bool):
@@ -313,21 +324,26 @@ class Sensing:
         )
 
     # ------------------------------------------------------------------ step
-    def act(self, kernel_actions: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The kernel actions (B N, A') to apply in this step: those given ``action_latency``
-        agent steps ago (``kernel_actions`` are this step's)."""
-        k = self.noise.action_latency + 1
+    def act(self, kernel_actions: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+        """The kernel actions (B N, A') to apply in this step, ``(before, after)``: ``after`` those
+        given ``action_latency`` agent steps ago (``kernel_actions`` are this step's), flown from
+        physics step ``action_substeps`` of the agent step on; ``before``, flown until then, those
+        given a step earlier (None without ``action_substeps``)."""
+        r = self.noise.action_substeps
+        k = self.noise.action_latency + 1 + (r > 0)
         if k == 1:
-            return kernel_actions
+            return None, kernel_actions
         if self._act_ring is None:
             self._act_ring = np.zeros((k,) + kernel_actions.shape)
         ring = self._act_ring
-        if self._unheld.any():  # new episodes: the hold until they have given k - 1 actions
+        if self._unheld.any():  # new episodes: the hold until they have given the actions delayed
             rows = (np.flatnonzero(self._unheld)[:, None] * self.num_agents + np.arange(self.num_agents)).reshape(-1)
             ring[:, rows] = self._hold(kernel_actions.shape[1])
             self._unheld[:] = False
-        ring[self._tick % k] = kernel_actions
-        return ring[(self._tick + 1) % k]
+        t = self._tick
+        ring[t % k] = kernel_actions
+        after = ring[(t - self.noise.action_latency) % k]
+        return (ring[(t + 1) % k] if r else None), after
 
     def observe(self, obs: NDArray[np.float32], active: NDArray[np.bool_]) -> NDArray[np.float32]:
         """This step's true observations (B, N, D) perturbed in place (agents ``active`` (B, N),

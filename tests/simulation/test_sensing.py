@@ -21,6 +21,7 @@ from formation_env.guidance import residual_guidance
 from formation_env.kernels.perturb import ZIG_R, normals_kernel
 from formation_env.observations import ObservationLayout
 from formation_env.scenarios import make_config
+from formation_env.scenarios.airframes import STRONG_WIND
 from formation_env.sensing import (
     COMPONENT_QUANTITY,
     QUANTITIES,
@@ -289,6 +290,72 @@ def test_observation_delay_within_an_agent_step_is_exactly_d_physics_steps(scena
         assert not np.array_equal(got, truth[t * s])  # the delay shows
 
 
+@pytest.mark.parametrize("scenario", ["paper_obstacle", "cf_paper", "cf_paper_strong_wind"])
+@pytest.mark.parametrize("agent_steps,substeps,observed", [(0, 2, 0), (1, 3, 0), (0, 2, 1), (0, 3, 4), (1, 1, 2)])
+def test_action_delay_within_an_agent_step_is_exactly_d_physics_steps(scenario, agent_steps, substeps, observed):
+    # As above: the twin's agent step is one physics step and it takes each action without delay.
+    # The delayed core flies the action given agent_steps agent steps earlier from physics step
+    # ``substeps`` of each agent step on, the one given a step before that until then (the hold
+    # before an episode has given them); with observation_substeps its observed state lies before
+    # or after the switch.
+    wind = {"wind": dict(STRONG_WIND)} if scenario.endswith("strong_wind") else {}
+    name = scenario.removesuffix("_strong_wind")
+    sensing = dict(action_latency=agent_steps, action_substeps=substeps, observation_substeps=observed)
+    base = make_config(name, action_type="thrust_torque")
+    s = 5
+    delayed = FormationCore(
+        make_config(name, action_type="thrust_torque", ctrl_dt=s * base.sim_dt, sensing=sensing, **wind), 2
+    )
+    twin = FormationCore(make_config(name, action_type="thrust_torque", ctrl_dt=base.sim_dt, **wind), 2)
+    first = delayed.reset(seeds=[3, 4])
+    truth = [twin.reset(seeds=[3, 4])]
+    c = delayed.config
+    hold = hold_action(
+        delayed._command, c.quad.mass, c.quad.g, 4, hover_speed=c.rotors.hover_speed(c.quad) if c.rotor_level else 0.0
+    )
+    rng = np.random.default_rng(5)
+    given = [hold + rng.uniform(-0.02, 0.02, (2, 3, 4)) for _ in range(8)]
+
+    def applied(t):
+        return given[t] if t >= 0 else np.broadcast_to(hold, (2, 3, 4))
+
+    for t in range(8):
+        got = delayed.step(given[t]).obs
+        for i in range(s):
+            truth.append(twin.step(applied(t - agent_steps - (i < substeps))).obs)
+        assert np.array_equal(delayed.state, twin.state), t
+        assert np.array_equal(got, truth[(t + 1) * s - observed] if observed else truth[(t + 1) * s]), t
+
+
+@pytest.mark.parametrize("scenario", ["paper_obstacle", "cf_paper"])
+@pytest.mark.parametrize("agent_steps,substeps", [(0, 2), (1, 3)])
+def test_a_delayed_position_setpoint_keeps_its_target_past_the_agent_step(scenario, agent_steps, substeps):
+    # ``position`` is relative to the quadrotor where the action takes over (physics step
+    # ``substeps`` of the agent step); until the next one takes over, the quadrotor flies to that
+    # same point. The twin (one physics step an agent step) is given that absolute target, as a
+    # setpoint relative to where it is at each physics step: the same flight up to rounding.
+    sensing = dict(action_latency=agent_steps, action_substeps=substeps)
+    base = make_config(scenario, action_type="position")
+    s = 5
+    delayed = FormationCore(make_config(scenario, ctrl_dt=s * base.sim_dt, sensing=sensing), 2)
+    twin = FormationCore(make_config(scenario, ctrl_dt=base.sim_dt), 2)
+    delayed.reset(seeds=[3, 4])
+    twin.reset(seeds=[3, 4])
+    scale = np.array(delayed.config.position_range)[[0, 0, 1]]
+    rng = np.random.default_rng(6)
+    given = [rng.uniform(-0.3, 0.3, (2, 3, 3)) for _ in range(8)]
+    target = twin.state[..., :3].copy()  # the hold: a setpoint at the quadrotor from the start
+    for t in range(8):
+        delayed.step(given[t])
+        for i in range(s):
+            if i == substeps:
+                a = given[t - agent_steps] if t >= agent_steps else np.zeros((2, 3, 3))
+                target = twin.state[..., :3] + a * scale
+            twin.step((target - twin.state[..., :3]) / scale)
+        np.testing.assert_allclose(delayed.state, twin.state, rtol=0, atol=1e-9, err_msg=str(t))
+    assert np.abs(delayed.state[..., :2] - twin.state[..., :2]).max() < 1e-9 < np.abs(twin.state[..., 3:6]).max()
+
+
 @pytest.mark.parametrize(
     "action_type,scenario",
     [("position", "paper_obstacle"), ("thrust_torque", "paper_obstacle"), ("rotor_speed", "cf_paper")],
@@ -328,7 +395,9 @@ def _rollout(core, seeds, steps=25):
 
 @pytest.mark.parametrize("action_type", ["position", "apf_residual"])
 def test_same_seed_same_bits_and_batch_equals_single_with_noise_on(action_type):
-    sensing = dict(make_config("forest_noisy").sensing.as_dict(), action_latency=1, observation_substeps=2)
+    sensing = dict(
+        make_config("forest_noisy").sensing.as_dict(), action_latency=1, observation_substeps=2, action_substeps=3
+    )
     over = dict(action_type=action_type, sensing=sensing)
     cfg = make_config("forest_noisy", **over)
     seeds = [5, 6, 7]
@@ -407,6 +476,11 @@ def test_levels_drawn_per_episode_within_range_and_reported():
         (
             dict(observation_substeps=5),
             r"observation_substeps=5 physics steps must be fewer than .* = 5\); valid: 0 to 4",
+        ),
+        (dict(action_substeps=2.5), "SensingNoise.action_substeps must be physics steps"),
+        (
+            dict(action_substeps=5),
+            r"action_substeps=5 physics steps must be fewer than .* = 5\); valid: 0 to 4, .* as action_latency",
         ),
         (dict(level_range=(2.0, 1.0)), "level_range must have low <= high"),
         (dict(level_range=(-1.0, 1.0)), "level_range"),
