@@ -315,6 +315,34 @@ class FormationCore:
         self._obs = full
         return full
 
+    def _advance(self, state, before, kernel_actions, active):
+        """The agent step's physics steps; returns ``(min_clearance, min_z)``. With sensing's
+        ``action_substeps`` (``before`` not None), the first ``r`` of them on the earlier actions
+        ``before``, the rest on ``kernel_actions``; the observed state of ``observation_substeps``
+        captured in whichever part holds it, the clearances the least of the two parts."""
+        c = self.config
+        if before is None:
+            return self._integrate(
+                state, kernel_actions, active, 0, c.substeps, self._delayed, self._min_clearance, self._min_z
+            )
+        r = c.sensing.action_substeps
+        first, then = self._delayed, None
+        if self._delayed is not None and self._delayed[1] >= r:  # the observed state lies in the second part
+            first, then = None, (self._delayed[0], self._delayed[1] - r)
+        command = self._command
+        if self._held_setpoint is not None:
+            before, command = self._held_setpoint, Command(SETPOINT, command.scale, command.offset)
+        mc, mz = self._integrate(state, before, active, 0, r, first, self._min_before[0], self._min_before[1], command)
+        if self._held_setpoint is not None:  # as the kernel's POSITION command: from the state now
+            scale = self._command.scale[:3]
+            self._held_setpoint[:, :3] = state[:, :3] + np.clip(kernel_actions[:, :3], -1.0, 1.0) * scale
+        min_clear, min_z = self._integrate(
+            state, kernel_actions, active, r, c.substeps - r, then, self._min_clearance, self._min_z
+        )
+        np.minimum(min_clear, mc, out=min_clear)
+        np.minimum(min_z, mz, out=min_z)
+        return min_clear, min_z
+
     def _integrate(self, state, kernel_actions, active, first, count, capture, min_clearance, min_z, command=None):
         """Physics steps ``first`` to ``first + count`` of this agent step under one command (the
         action type's, unless ``command`` is given; the rotor-level airframe's wind drawn for the
@@ -390,29 +418,7 @@ class FormationCore:
         world = self._world
         if self._delayed is not None:  # agents that do not fly are seen where they are
             np.copyto(self._delayed[0], state)
-        if before is None:
-            min_clear, min_z = self._integrate(
-                state, kernel_actions, flat_active, 0, c.substeps, self._delayed, self._min_clearance, self._min_z
-            )
-        else:  # the earlier actions for the first action_substeps physics steps, then this step's
-            r = c.sensing.action_substeps
-            first, then = self._delayed, None
-            if self._delayed is not None and self._delayed[1] >= r:  # the observed state lies in the second part
-                first, then = None, (self._delayed[0], self._delayed[1] - r)
-            command = self._command
-            if self._held_setpoint is not None:
-                before, command = self._held_setpoint, Command(SETPOINT, command.scale, command.offset)
-            mc, mz = self._integrate(
-                state, before, flat_active, 0, r, first, self._min_before[0], self._min_before[1], command
-            )
-            if self._held_setpoint is not None:  # as the kernel's POSITION command: from the state now
-                scale = self._command.scale[:3]
-                self._held_setpoint[:, :3] = state[:, :3] + np.clip(kernel_actions[:, :3], -1.0, 1.0) * scale
-            min_clear, min_z = self._integrate(
-                state, kernel_actions, flat_active, r, c.substeps - r, then, self._min_clearance, self._min_z
-            )
-            np.minimum(min_clear, mc, out=min_clear)
-            np.minimum(min_z, mz, out=min_z)
+        min_clear, min_z = self._advance(state, before, kernel_actions, flat_active)
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
         # time to goal) in one compiled pass.
