@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env import observations as O
-from formation_env.airframes import crazyflie_gains, rotor_command
+from formation_env.airframes import crazyflie_gains, mixer, rotor_command
 from formation_env.control import pd_control
 from formation_env.dynamics import ATT, RATES, STATE_DIM, VEL, Z
 from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
@@ -111,8 +111,13 @@ class ThrustTorqueAction(ActionType):
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
         """The PD cascade (evaluated once per agent step) on the observed state, the quadrotor at
-        the horizontal origin."""
+        the horizontal origin; on a rotor-level airframe led by the observed rotor speeds
+        (:func:`_led_rotor_speeds`) and mixed back to thrust and torques."""
         u = _pd_on_observation(setpoint, obs, config)
+        if config.observes_rotor_speeds:
+            r = config.rotors
+            w1, w2, w3, w4 = _led_rotor_speeds(u, obs, config)
+            u = np.stack(mixer(w1, w2, w3, w4, r.arm_offset, r.thrust_lin, r.thrust_quad, r.torque_ratio), axis=-1)
         lim = config.limits  # the inverse of command(): u1 = (a0 + 1) u1_max / 2, the torques a * max
         a = np.stack(
             [
@@ -154,18 +159,40 @@ class RotorSpeedAction(ActionType):
         return Command(ROTOR_SPEED, np.full(4, half), np.full(4, mid))
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
-        """The PD cascade on the observed state (as ``thrust_torque``), through the inverse mixer,
-        with gains placed for the motor's own lag (the observation has no rotor speeds, so the
-        cascade's rotor-speed loop, which leads by them, is not available here)."""
+        """The PD cascade on the observed state (as ``thrust_torque``), through the inverse mixer
+        and the rotor-speed loop on the observed rotor speeds (:func:`_led_rotor_speeds`); with
+        an observation without them, with gains placed for the motor's own lag instead (no lead)."""
         r = config.rotors
-        gains = crazyflie_gains(config.quad, dataclasses.replace(r, speed_loop_tau=r.motor_tau))
-        u = _pd_on_observation(setpoint, obs, config, gains)
-        w = rotor_command(
-            u[..., 0], u[..., 1], u[..., 2], u[..., 3], r.arm_offset, r.thrust_lin, r.thrust_quad,
-            r.torque_ratio, r.speed_min, r.speed_max,
-        )  # fmt: skip
         mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        if config.observes_rotor_speeds:
+            w = _led_rotor_speeds(_pd_on_observation(setpoint, obs, config), obs, config)
+        else:
+            gains = crazyflie_gains(config.quad, dataclasses.replace(r, speed_loop_tau=r.motor_tau))
+            u = _pd_on_observation(setpoint, obs, config, gains)
+            w = rotor_command(
+                u[..., 0], u[..., 1], u[..., 2], u[..., 3], r.arm_offset, r.thrust_lin, r.thrust_quad,
+                r.torque_ratio, r.speed_min, r.speed_max,
+            )  # fmt: skip
         return np.clip((np.stack(w, axis=-1) - mid) / half, -1.0, 1.0).astype(np.float32)
+
+
+def _led_rotor_speeds(u: NDArray, obs: NDArray, config: Any) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Rotor speed commands (four arrays, rad/s) for ``u1..u4`` (..., 4): the inverse mixer's
+    speeds led by the observed ones as the cascade's rotor-speed loop leads them in the kernel,
+    ``w + (motor_tau / speed_loop_tau) (w_des - w)`` within the rotors' range, here once per
+    agent step (:mod:`formation_env.airframes`)."""
+    r = config.rotors
+    mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+    seen = mid + half * obs[..., config.observation_layout.rotor_slice].astype(np.float64)
+    want = rotor_command(
+        u[..., 0], u[..., 1], u[..., 2], u[..., 3], r.arm_offset, r.thrust_lin, r.thrust_quad,
+        r.torque_ratio, r.speed_min, r.speed_max,
+    )  # fmt: skip
+    lead = r.motor_tau / r.speed_loop_tau
+    w1, w2, w3, w4 = (
+        np.clip(seen[..., k] + lead * (want[k] - seen[..., k]), r.speed_min, r.speed_max) for k in range(4)
+    )
+    return w1, w2, w3, w4
 
 
 @dataclass

@@ -137,7 +137,14 @@ class FormationConfig:
             int(self.num_obstacles_observed),
             self.sensing_radius,
             guidance=self.action.observes_guidance,
+            rotor_speeds=self.observes_rotor_speeds,
         )
+
+    @property
+    def observes_rotor_speeds(self) -> bool:
+        """An action below the PD cascade on a rotor-level airframe (``rotor_speed``,
+        ``thrust_torque``) observes the rotor speeds: without them it cannot lead the motors."""
+        return self.rotor_level and self.action_type in ("rotor_speed", "thrust_torque")
 
     @property
     def path(self) -> LeaderPath:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env import validation as V
+from formation_env.airframes import ROTORS
 from formation_env.config import FormationConfig, destination_slots
 from formation_env.dynamics import POS, STATE_DIM, X, Y
 from formation_env.formation import assign_slots
@@ -133,7 +134,9 @@ class FormationCore:
         # observation_substeps): the integrator writes the states after substeps - r of them
         # aside, and they are sensed with the leader as it was then.
         r = c.sensing.observation_substeps
-        self._delayed = (np.zeros((b * n, STATE_DIM)), c.substeps - r - 1) if r else None
+        # (The rotor speeds beside the state where they are observed.)
+        width = STATE_DIM + ROTORS * self.layout.rotor_speeds
+        self._delayed = (np.zeros((b * n, width)), c.substeps - r - 1) if r else None
         self._leader_delayed = (
             self.leader(np.maximum(np.arange(self.max_steps + 1) * c.substeps - r, 0) * c.sim_dt)
             if r
@@ -197,6 +200,8 @@ class FormationCore:
         )
         # A rotor-level airframe's rotor speeds and wind (formation_env.rotorcore); None: the paper's.
         self.rotor_level = RotorLevel(c, b, n) if c.rotor_level else None
+        # The rotor speeds (B, N, 4), written in place, where the observation holds them.
+        self._observed_speeds = self.rotor_level.speeds if self.rotor_level and self.layout.rotor_speeds else None
 
     def _bind_records(self) -> None:
         """The kernels' records that hold the core's own arrays (which are only ever written in
@@ -306,6 +311,8 @@ class FormationCore:
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
+        if self._observed_speeds is not None:
+            self._observe_rotors(obs, self._observed_speeds[idx], self.alive[idx])
         if self._sensing is not None:  # draws after the rest of the reset: the starts are unchanged
             self._sensing.reset(obs, idx, self.rngs)
         self.action.observed(obs, self._action_cache, idx, c)
@@ -379,8 +386,18 @@ class FormationCore:
         """Observations (B, N, D) of the current state, the live agents sensed: the true ones,
         without the sensing model's noise and latency."""
         obs = self._sense(slice(None), self.alive)[0]
+        if self._observed_speeds is not None:
+            self._observe_rotors(obs, self._observed_speeds, self.alive)
         self.action.observed(obs, None, slice(None), self.config)
         return obs
+
+    def _observe_rotors(self, obs: NDArray[np.float32], speeds: NDArray, sensed: NDArray) -> None:
+        """The rotor-speed entries of ``obs`` (..., N, D): ``speeds`` (..., N, 4) rad/s scaled to
+        [-1, 1] over the rotors' range, zeros for the agents not ``sensed`` (..., N)."""
+        r = self.config.rotors
+        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        scaled = np.clip((speeds - mid) / half, -1.0, 1.0)
+        obs[..., self.layout.rotor_slice] = np.where(sensed[..., None], scaled, 0.0)
 
     def _sense(self, envs, sensed):
         """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
@@ -417,7 +434,9 @@ class FormationCore:
         state = self.state.reshape(b * n, STATE_DIM)
         world = self._world
         if self._delayed is not None:  # agents that do not fly are seen where they are
-            np.copyto(self._delayed[0], state)
+            self._delayed[0][:, :STATE_DIM] = state
+            if self._observed_speeds is not None:
+                self._delayed[0][:, STATE_DIM:] = self._observed_speeds.reshape(b * n, ROTORS)
         min_clear, min_z = self._advance(state, before, kernel_actions, flat_active)
         self.steps += 1
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
@@ -436,10 +455,14 @@ class FormationCore:
             self._nearest,
         )
         obs = out.obs.reshape(b, n, -1)
+        speeds = self._observed_speeds
         if self._delayed is not None:  # what the sensors saw observation_substeps physics steps ago
             then = Formation(self._leader_delayed[self.steps], self._offsets_xy)
             obs = kernels.sense(self._delayed[0], flat_active, then, world, self._sensor, self._nearest)[0]
             obs = obs.reshape(b, n, -1)
+            speeds = None if speeds is None else self._delayed[0][:, STATE_DIM:].reshape(b, n, ROTORS)
+        if speeds is not None:
+            self._observe_rotors(obs, speeds, active)
         if self._sensing is not None:  # noise, bias, and the observation of observation_latency steps ago
             obs = self._sensing.observe(obs, active)
         self.action.observed(obs, self._action_cache, slice(None), c)

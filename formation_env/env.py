@@ -83,8 +83,9 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     ## Observation Space
 
     ``Box(low, high, (D,), float32)`` per agent, ``D = 16 + 7 K + 4 M`` (``K`` neighbour slots,
-    default ``min(N-1, 6)``; ``M`` obstacle slots, default 4), plus 4 for ``apf_residual``. Earth
-    frame, relative to the agent:
+    default ``min(N-1, 6)``; ``M`` obstacle slots, default 4), plus 4 for ``apf_residual``, plus 4
+    for ``rotor_speed`` and ``thrust_torque`` on a rotor-level airframe. Earth frame, relative to
+    the agent:
 
     | index | quantity | frame | unit |
     |---|---|---|---|
@@ -102,6 +103,7 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
     | 16+7K+4j+3 | obstacle j present (1) or empty (0) | - | - |
     | G .. G+2 | ``apf_residual`` only: the setpoint the action corrects (``residual_base``), minus own position | earth | m |
     | G+3 | ``apf_residual`` only: the correction acts (1: the APF search runs; with ``residual_gate="diverted"``, and its setpoint is not the slot target) or not (0) | - | - |
+    | G .. G+3 | ``rotor_speed`` and ``thrust_torque`` on a rotor-level airframe only: the four rotor speeds, each scaled to [-1, 1] over ``[speed_min, speed_max]`` (the motors' lag is what these actions must lead) | rotor | - |
 
     (``G = 16 + 7K + 4M``.)
     The slot is the agent's own (slot ``i`` for ``quad_i``), or with ``slot_assignment="hungarian"``

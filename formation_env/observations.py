@@ -24,9 +24,14 @@ G + 3                      ``apf_residual`` only: the correction acts (1: the   
                            APF search runs, a repulsor is near; with
                            ``residual_gate="diverted"``, and the search's
                            setpoint is not the slot target) or not (0)
+R .. R + 3                 ``rotor_speed`` and ``thrust_torque`` on a rotor-     -
+                           level airframe only: the four rotor speeds, each
+                           scaled to [-1, 1] over ``[speed_min, speed_max]``
 =========================  ====================================================  =====
 
-with ``G = 16 + 7K + 4M``. The two guidance entries let a residual policy see what it corrects;
+with ``G = 16 + 7K + 4M`` and ``R`` = G, or G + 4 after the guidance entries. The rotor speeds are
+what an action below the PD cascade needs to lead the motors' lag (the ESCs' speed telemetry);
+the core appends them from the rotor state, as exact as the attitude rates' truth is. The two guidance entries let a residual policy see what it corrects;
 they are appended by :class:`formation_env.core.FormationCore`, from this observation's other
 entries through :func:`formation_env.guidance.apf_setpoint`.
 
@@ -48,6 +53,7 @@ OWN_DIM = 16
 NEIGHBOR_DIM = 7
 OBSTACLE_DIM = 4
 GUIDANCE_DIM = 4
+ROTOR_SPEEDS_DIM = 4
 GUIDANCE_BOUND = 60.0  # m: |slot error| <= 50 plus the lead (< 1 s) times |slot velocity| <= 10
 SLOT_ERROR = slice(0, 3)
 VELOCITY = slice(3, 6)
@@ -72,11 +78,18 @@ class ObservationLayout:
     num_neighbors: int
     num_obstacles: int
     sensing_radius: float
-    guidance: bool = False  # the apf_residual entries at the end
+    guidance: bool = False  # the apf_residual entries after the obstacles
+    rotor_speeds: bool = False  # the four scaled rotor speeds at the end
 
     @property
     def dim(self) -> int:
-        return self.guidance_slice.stop
+        return self.rotor_slice.stop
+
+    @property
+    def rotor_slice(self) -> slice:
+        """The four rotor speeds, each scaled to [-1, 1]; empty without ``rotor_speeds``."""
+        start = self.guidance_slice.stop
+        return slice(start, start + ROTOR_SPEEDS_DIM * self.rotor_speeds)
 
     @property
     def guidance_slice(self) -> slice:
@@ -114,7 +127,8 @@ class ObservationLayout:
         nb = np.tile([r, r, r, 40.0, 40.0, 40.0, 1.0], self.num_neighbors)
         ob = np.tile([r + 20.0, r + 20.0, 20.0, 1.0], self.num_obstacles)
         guide = [GUIDANCE_BOUND] * 3 + [1.0] if self.guidance else []
-        high = np.concatenate([own, nb, ob, guide]).astype(np.float32)
+        rotors = [1.0] * ROTOR_SPEEDS_DIM if self.rotor_speeds else []
+        high = np.concatenate([own, nb, ob, guide, rotors]).astype(np.float32)
         low = -high
         if self.guidance:
             low[self.guidance_slice.stop - 1] = 0.0

@@ -17,8 +17,9 @@ its own position, velocity, attitude, rates and altitude, and one for the relati
 one for the relative velocity of its neighbours, one for the obstacles' relative position and
 their radius (a sensor's systematic error, common to everything it sees); the white noise is
 drawn for every entry (every neighbour and obstacle slot its own). Presence flags, empty slots,
-the slot velocity (the virtual leader's, a broadcast command) and the ``apf_residual`` guidance
-entries (computed from the perturbed observation) are not perturbed.
+the slot velocity (the virtual leader's, a broadcast command), the ``apf_residual`` guidance
+entries (computed from the perturbed observation) and the rotor speeds of the actions below the
+cascade (the ESCs' telemetry) are not perturbed.
 
 Latency: the observation handed out at agent step ``t`` is the one formed (and perturbed) from
 the state at physics step ``t S - d``, ``S = ctrl_dt / sim_dt`` the physics steps of an agent

@@ -269,10 +269,11 @@ def _clearance(Q, m, B, substeps, live, lo, agents_per_env, obstacles, obstacle_
 
 @inline
 def _capture(W, m, B, live, lo, capture):
-    """The block's rigid-body states (its first 12 rows) into ``capture``, each agent its row."""
+    """The block's first rows into ``capture``, each agent its row: the rigid-body states (12),
+    and on a rotor-level airframe the rotor speeds after them if ``capture`` has 16 columns."""
     for k in range(m):
         i = live[lo + k]
-        for j in range(STATE_DIM):
+        for j in range(capture.shape[1]):
             capture[i, j] = W[j * B + k]
 
 

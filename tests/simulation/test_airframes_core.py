@@ -138,3 +138,39 @@ def test_apf_pd_flies_the_crazyflie_in_still_air():
     cfg = formation_env.make_config("cf_paper")
     eps = run_episodes(APFPDPolicy(cfg), cfg, range(3))
     assert all(e["success"] == 1.0 for e in eps)
+
+
+def test_actions_below_the_cascade_observe_the_rotor_speeds():
+    """``rotor_speed`` and ``thrust_torque`` on the Crazyflie observe its four rotor speeds, scaled
+    to [-1, 1] over the rotors' range, at the end of the observation; the other actions and the
+    paper's airframe observe as before."""
+    base = formation_env.make_config("cf_paper").observation_layout.dim
+    assert formation_env.make_config("paper_obstacle", action_type="thrust_torque").observation_layout.dim == base
+    for action_type in ("rotor_speed", "thrust_torque"):
+        cfg = formation_env.make_config("cf_paper", action_type=action_type)
+        layout = cfg.observation_layout
+        assert layout.dim == base + 4 and layout.rotor_slice == slice(base, base + 4)
+        assert np.array_equal(layout.limits[:, layout.rotor_slice], [[-1.0] * 4, [1.0] * 4])
+        core = FormationCore(cfg, 2)
+        obs = core.reset(seeds=[0, 1])
+        r = cfg.rotors
+        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        np.testing.assert_allclose(obs[..., layout.rotor_slice], (r.hover_speed(cfg.quad) - mid) / half, rtol=1e-6)
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            obs = core.step(rng.uniform(-0.2, 0.2, (2, 3, 4))).obs
+            want = np.clip((core.rotor_level.speeds - mid) / half, -1.0, 1.0).astype(np.float32)
+            assert np.array_equal(obs[..., layout.rotor_slice], want)
+        assert np.unique(obs[..., layout.rotor_slice]).size > 8  # the rotors moved, each its own way
+        np.testing.assert_array_equal(core.observe()[..., layout.rotor_slice], want)
+
+
+@pytest.mark.parametrize("action_type", ["rotor_speed", "thrust_torque"])
+def test_the_baselines_fly_the_crazyflie_through_rotor_commands(action_type):
+    """Led by the observed rotor speeds (the cascade's rotor-speed loop, once per agent step),
+    APF + PD through the actions below the cascade flies as through ``position``."""
+    through = {a: formation_env.make_config("cf_paper", action_type=a) for a in ("position", action_type)}
+    eps = {a: run_episodes(APFPDPolicy(cfg), cfg, range(3)) for a, cfg in through.items()}
+    assert all(e["success"] == 1.0 and e["agents_collided"] == 0 for e in eps[action_type])
+    rmse = {a: np.mean([e["formation_rmse"] for e in ep]) for a, ep in eps.items()}
+    assert rmse[action_type] < 1.1 * rmse["position"]
