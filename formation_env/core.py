@@ -24,6 +24,7 @@ from formation_env.airframes import ROTORS
 from formation_env.config import FormationConfig, destination_slots
 from formation_env.dynamics import POS, STATE_DIM, X, Y
 from formation_env.formation import assign_slots
+from formation_env.kernels.compiling import start_threads
 from formation_env.kernels.inputs import step_inputs_ok
 from formation_env.kernels.records import (
     ACC_MIN_CLEARANCE,
@@ -58,6 +59,7 @@ from formation_env.rewards import TERMS, weights_array
 from formation_env.rotorcore import RotorLevel
 from formation_env.sensing import Sensing, hold_action
 from formation_env.simulate import observe, sensor_of
+from formation_env.threads import start_numba_threads, torch_threads_kept
 
 METRICS = (
     "success",
@@ -200,6 +202,10 @@ class FormationCore:
         )
         # A rotor-level airframe's rotor speeds and wind (formation_env.rotorcore); None: the paper's.
         self.rotor_level = RotorLevel(c, b, n) if c.rotor_level else None
+        if b * n >= kernels.PARALLEL_THRESHOLD:  # the threaded kernels run: their pool now, torch's count kept
+            with torch_threads_kept():
+                start_threads()  # OpenMP's workers waiting passively (kernels.compiling)
+                start_numba_threads()
         # The rotor speeds (B, N, 4), written in place, where the observation holds them.
         self._observed_speeds = self.rotor_level.speeds if self.rotor_level and self.layout.rotor_speeds else None
 

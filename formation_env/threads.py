@@ -8,10 +8,16 @@ process then runs torch on every core beside numba's threads: measured on this 2
 two runs on the Crazyflie side by side trained at 1.7k transitions per second each instead of
 10k. Once the pool has started, neither a compilation nor a launch changes the count
 (``tests/kernels/test_threads.py``). So start numba's pool first (:func:`start_numba_threads`),
-then set torch's threads.
+then set torch's threads. :class:`formation_env.core.FormationCore` starts it itself for a batch
+that runs the threaded kernels, keeping the count torch had (an RLlib env runner or a user's
+script sets torch's threads before it builds its environments).
 """
 
 from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
 
 import numba
 import numpy as np
@@ -27,3 +33,16 @@ def _count(out):
 def start_numba_threads() -> None:
     """Start numba's thread pool now, if it has not started (a later call costs one launch)."""
     _count(np.empty(numba.get_num_threads()))
+
+
+@contextlib.contextmanager
+def torch_threads_kept() -> Iterator[None]:
+    """Within it, whatever starts numba's pool leaves torch's thread count (if torch is imported)
+    as it was."""
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else 0
+    try:
+        yield
+    finally:
+        if torch is not None and torch.get_num_threads() != before:
+            torch.set_num_threads(before)
