@@ -155,7 +155,7 @@ class RotorSpeedAction(ActionType):
 
     def command(self, config: Any) -> Command:
         r = config.rotors
-        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        mid, half = r.speed_mid_half
         return Command(ROTOR_SPEED, np.full(4, half), np.full(4, mid))
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
@@ -163,7 +163,7 @@ class RotorSpeedAction(ActionType):
         and the rotor-speed loop on the observed rotor speeds (:func:`_led_rotor_speeds`); with
         an observation without them, with gains placed for the motor's own lag instead (no lead)."""
         r = config.rotors
-        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        mid, half = r.speed_mid_half
         if config.observes_rotor_speeds:
             w = _led_rotor_speeds(_pd_on_observation(setpoint, obs, config), obs, config)
         else:
@@ -182,7 +182,7 @@ def _led_rotor_speeds(u: NDArray, obs: NDArray, config: Any) -> tuple[NDArray, N
     ``w + (motor_tau / speed_loop_tau) (w_des - w)`` within the rotors' range, here once per
     agent step (:mod:`formation_env.airframes`)."""
     r = config.rotors
-    mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+    mid, half = r.speed_mid_half
     seen = mid + half * obs[..., config.observation_layout.rotor_slice].astype(np.float64)
     want = rotor_command(
         u[..., 0], u[..., 1], u[..., 2], u[..., 3], r.arm_offset, r.thrust_lin, r.thrust_quad,

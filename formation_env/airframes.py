@@ -127,6 +127,12 @@ class RotorParams:
         """The rotor speed at which four rotors hold ``m g``."""
         return self.speed_of(quad.hover_thrust / ROTORS)
 
+    @property
+    def speed_mid_half(self) -> tuple[float, float]:
+        """The middle and the half-width of ``[speed_min, speed_max]`` (rad/s): a speed scaled to
+        [-1, 1] is ``(w - mid) / half`` (the ``rotor_speed`` action, the observed rotor speeds)."""
+        return 0.5 * (self.speed_max + self.speed_min), 0.5 * (self.speed_max - self.speed_min)
+
     def as_array(self) -> NDArray[np.float64]:
         """``[arm_offset, thrust_lin, thrust_quad, torque_ratio, motor_tau, speed_min, speed_max,
         drag_xy, drag_z, motor_tau / speed_loop_tau]`` for the kernels (ROTOR_* indices)."""

@@ -401,7 +401,7 @@ class FormationCore:
         """The rotor-speed entries of ``obs`` (..., N, D): ``speeds`` (..., N, 4) rad/s scaled to
         [-1, 1] over the rotors' range, zeros for the agents not ``sensed`` (..., N)."""
         r = self.config.rotors
-        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        mid, half = r.speed_mid_half
         scaled = np.clip((speeds - mid) / half, -1.0, 1.0)
         obs[..., self.layout.rotor_slice] = np.where(sensed[..., None], scaled, 0.0)
 

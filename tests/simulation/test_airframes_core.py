@@ -154,7 +154,7 @@ def test_actions_below_the_cascade_observe_the_rotor_speeds():
         core = FormationCore(cfg, 2)
         obs = core.reset(seeds=[0, 1])
         r = cfg.rotors
-        mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+        mid, half = r.speed_mid_half
         np.testing.assert_allclose(obs[..., layout.rotor_slice], (r.hover_speed(cfg.quad) - mid) / half, rtol=1e-6)
         rng = np.random.default_rng(0)
         for _ in range(5):

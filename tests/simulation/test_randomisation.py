@@ -32,7 +32,7 @@ def rotor_core(b=1, **ranges):
 def speed_action(core, speeds):
     """The rotor_speed action (B, N, 4) that commands ``speeds`` (rad/s)."""
     r = core.config.rotors
-    mid, half = 0.5 * (r.speed_max + r.speed_min), 0.5 * (r.speed_max - r.speed_min)
+    mid, half = r.speed_mid_half
     a = (np.asarray(speeds, dtype=float) - mid) / half
     return np.broadcast_to(a, (core.num_envs, core.num_agents, 4)).copy()
 

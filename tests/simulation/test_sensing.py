@@ -307,7 +307,7 @@ def test_action_delay_within_an_agent_step_is_exactly_d_physics_steps(scenario, 
         make_config(name, action_type="thrust_torque", ctrl_dt=s * base.sim_dt, sensing=sensing, **wind), 2
     )
     twin = FormationCore(make_config(name, action_type="thrust_torque", ctrl_dt=base.sim_dt, **wind), 2)
-    first = delayed.reset(seeds=[3, 4])
+    delayed.reset(seeds=[3, 4])
     truth = [twin.reset(seeds=[3, 4])]
     c = delayed.config
     hold = hold_action(
