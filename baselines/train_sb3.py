@@ -368,8 +368,9 @@ def check_settings(s: dict[str, Any], resuming: bool = False) -> None:
 def check_init_model(path: str, algo: str, cfg: Any) -> dict[str, Any]:
     """The JSON of ``--init-from``'s model, checked against the run: every file whole
     (:func:`baselines.sb3_policy.check_model_files`), the same algorithm, every setting its spaces
-    depend on (``SPACE_KEYS``) as the model has it, and the same observation size. Raises
-    ValueError naming the flag and the mismatch."""
+    depend on (``SPACE_KEYS``) as the model has it (the spaces themselves are compared where the
+    run's model is built, :func:`start_from_model`). Raises ValueError naming the flag and the
+    mismatch."""
     from baselines.sb3_policy import SPACE_KEYS, ModelFileError, check_model_files
 
     flag = f"--init-from {path!r}"
@@ -390,20 +391,7 @@ def check_init_model(path: str, algo: str, cfg: Any) -> dict[str, Any]:
             f"train with the model's settings: --action-type {theirs.get('action_type', cfg.action_type)} "
             f"--env '{json.dumps(flags)}'"
         )
-    shape = _observation_shape(path)
-    if shape != (cfg.observation_layout.dim,):
-        raise ValueError(
-            f"{flag}: observes {shape} entries; the run's {cfg.num_agents} quadrotors observe "
-            f"({cfg.observation_layout.dim},)"
-        )
     return meta
-
-
-def _observation_shape(path: str) -> tuple[int, ...]:
-    """The observation shape an SB3 zip records (its ``data`` member), without loading torch's part."""
-    with zipfile.ZipFile(path) as z:
-        data = json.loads(z.read("data"))
-    return tuple(data["observation_space"]["_shape"])
 
 
 def git_commit() -> str:

@@ -24,7 +24,6 @@ A new action type is one subclass of :class:`ActionType` registered in :data:`AC
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env import observations as O
-from formation_env.airframes import crazyflie_gains, mixer, rotor_command
+from formation_env.airframes import mixer, rotor_command
 from formation_env.control import pd_control
 from formation_env.dynamics import ATT, RATES, STATE_DIM, VEL, Z
 from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
@@ -131,9 +130,9 @@ class ThrustTorqueAction(ActionType):
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-def _pd_on_observation(setpoint: NDArray, obs: NDArray, config: Any, gains: Any = None) -> NDArray[np.float64]:
-    """``u1..u4`` (..., 4) of the PD cascade (``gains``, default the config's) on the observed
-    state, the quadrotor at the horizontal origin, for the position ``setpoint`` relative to it."""
+def _pd_on_observation(setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float64]:
+    """``u1..u4`` (..., 4) of the config's PD cascade on the observed state, the quadrotor at the
+    horizontal origin, for the position ``setpoint`` relative to it."""
     state = np.zeros(obs.shape[:-1] + (STATE_DIM,))
     state[..., Z] = obs[..., O.ALTITUDE]
     state[..., VEL] = obs[..., O.VELOCITY]
@@ -141,7 +140,7 @@ def _pd_on_observation(setpoint: NDArray, obs: NDArray, config: Any, gains: Any 
     state[..., RATES] = obs[..., O.RATES]
     target = np.array(setpoint, dtype=np.float64)
     target[..., 2] += state[..., Z]
-    return pd_control(state, target, config.gains if gains is None else gains, config.limits, config.quad)
+    return pd_control(state, target, config.gains, config.limits, config.quad)
 
 
 class RotorSpeedAction(ActionType):
@@ -160,19 +159,10 @@ class RotorSpeedAction(ActionType):
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:
         """The PD cascade on the observed state (as ``thrust_torque``), through the inverse mixer
-        and the rotor-speed loop on the observed rotor speeds (:func:`_led_rotor_speeds`); with
-        an observation without them, with gains placed for the motor's own lag instead (no lead)."""
-        r = config.rotors
-        mid, half = r.speed_mid_half
-        if config.observes_rotor_speeds:
-            w = _led_rotor_speeds(_pd_on_observation(setpoint, obs, config), obs, config)
-        else:
-            gains = crazyflie_gains(config.quad, dataclasses.replace(r, speed_loop_tau=r.motor_tau))
-            u = _pd_on_observation(setpoint, obs, config, gains)
-            w = rotor_command(
-                u[..., 0], u[..., 1], u[..., 2], u[..., 3], r.arm_offset, r.thrust_lin, r.thrust_quad,
-                r.torque_ratio, r.speed_min, r.speed_max,
-            )  # fmt: skip
+        and the rotor-speed loop on the observed rotor speeds (:func:`_led_rotor_speeds`; a
+        rotor-level airframe, the only one this action flies, observes them)."""
+        mid, half = config.rotors.speed_mid_half
+        w = _led_rotor_speeds(_pd_on_observation(setpoint, obs, config), obs, config)
         return np.clip((np.stack(w, axis=-1) - mid) / half, -1.0, 1.0).astype(np.float32)
 
 

@@ -24,7 +24,6 @@ from formation_env.airframes import ROTORS
 from formation_env.config import FormationConfig, destination_slots
 from formation_env.dynamics import POS, STATE_DIM, X, Y
 from formation_env.formation import assign_slots
-from formation_env.kernels.compiling import start_threads
 from formation_env.kernels.inputs import step_inputs_ok
 from formation_env.kernels.records import (
     ACC_MIN_CLEARANCE,
@@ -204,7 +203,6 @@ class FormationCore:
         self.rotor_level = RotorLevel(c, b, n) if c.rotor_level else None
         if b * n >= kernels.PARALLEL_THRESHOLD:  # the threaded kernels run: their pool now, torch's count kept
             with torch_threads_kept():
-                start_threads()  # OpenMP's workers waiting passively (kernels.compiling)
                 start_numba_threads()
         # The rotor speeds (B, N, 4), written in place, where the observation holds them.
         self._observed_speeds = self.rotor_level.speeds if self.rotor_level and self.layout.rotor_speeds else None
@@ -317,8 +315,6 @@ class FormationCore:
         self._goal_time[idx] = np.inf
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
-        if self._observed_speeds is not None:
-            self._observe_rotors(obs, self._observed_speeds[idx], self.alive[idx])
         if self._sensing is not None:  # draws after the rest of the reset: the starts are unchanged
             self._sensing.reset(obs, idx, self.rngs)
         self.action.observed(obs, self._action_cache, idx, c)
@@ -392,8 +388,6 @@ class FormationCore:
         """Observations (B, N, D) of the current state, the live agents sensed: the true ones,
         without the sensing model's noise and latency."""
         obs = self._sense(slice(None), self.alive)[0]
-        if self._observed_speeds is not None:
-            self._observe_rotors(obs, self._observed_speeds, self.alive)
         self.action.observed(obs, None, slice(None), self.config)
         return obs
 
@@ -406,8 +400,9 @@ class FormationCore:
         obs[..., self.layout.rotor_slice] = np.where(sensed[..., None], scaled, 0.0)
 
     def _sense(self, envs, sensed):
-        """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N) visible."""
-        return observe(
+        """Sense environments ``envs`` (an index or slice), the agents ``sensed`` (len(envs), N)
+        visible; the rotor speeds too where the observation holds them."""
+        obs, err = observe(
             self.layout,
             self.state[envs],
             sensed,
@@ -418,6 +413,9 @@ class FormationCore:
             self.obstacle_mask[envs],
             self.config.quad_radius,
         )
+        if self._observed_speeds is not None:
+            self._observe_rotors(obs, self._observed_speeds[envs], sensed)
+        return obs, err
 
     # -------------------------------------------------------------------- step
     def step(self, actions: NDArray) -> StepResult:

@@ -23,6 +23,8 @@ import numba
 import numpy as np
 from numba import prange
 
+from formation_env.kernels.compiling import start_threads
+
 
 @numba.njit(parallel=True, cache=True)
 def _count(out):
@@ -31,7 +33,10 @@ def _count(out):
 
 
 def start_numba_threads() -> None:
-    """Start numba's thread pool now, if it has not started (a later call costs one launch)."""
+    """Start numba's thread pool now, if it has not started (a later call costs one launch), as
+    the first threaded kernel would: OpenMP's workers waiting passively
+    (:func:`formation_env.kernels.compiling.start_threads`)."""
+    start_threads()
     _count(np.empty(numba.get_num_threads()))
 
 
