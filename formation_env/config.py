@@ -86,6 +86,9 @@ class FormationConfig:
     episode_seconds: float = 35.0
     success_tolerance: float = 0.1  # m, final formation error that counts as formed
     slot_assignment: str = "fixed"  # "fixed" (quad i flies to slot i) or "hungarian" (matched at reset)
+    # agent steps between re-matchings in flight of the live quadrotors to the slots, with
+    # "hungarian" (0: the reset's matching holds the episode)
+    slot_reassign_every: int = 0
     bounds: Bounds = None  # type: ignore[assignment]  # None: derived from the layout (derived_bounds)
     reward: RewardWeights = field(default_factory=RewardWeights)
     quad: QuadParams = None  # type: ignore[assignment]
@@ -286,6 +289,15 @@ def _check_fields(c: FormationConfig) -> None:
     if isinstance(c.start, str):
         V.choice("start", c.start, list(START_LAYOUTS))
     V.choice("slot_assignment", c.slot_assignment, list(SLOT_ASSIGNMENTS))
+    every = V.integer(
+        "slot_reassign_every", c.slot_reassign_every, 0, what="a non-negative integer (agent steps; 0: never)"
+    )
+    if every and c.slot_assignment != "hungarian":
+        raise ConfigError(
+            f"slot_reassign_every={every} re-matches quadrotors to slots in flight, which needs "
+            f"slot_assignment='hungarian', got {c.slot_assignment!r}; valid: 0 with {c.slot_assignment!r}"
+        )
+    put("slot_reassign_every", every)
     if isinstance(c.formation, str):
         V.choice("formation", c.formation, list(FORMATIONS))
     if not callable(c.obstacles):

@@ -300,10 +300,8 @@ class FormationCore:
         start[:, :, POS] = self.start
         start[:, :, X : Y + 1] += noise
         if c.slot_assignment == "hungarian":  # each env's quadrotors matched to the slots from where they start
-            slots0 = self._leader_table[0, :2] + self.offsets[:, :2]
             for k, e in enumerate(idx):
-                self.slot_of[e] = assign_slots(start[k, :, X : Y + 1], slots0)
-                self.agent_offsets[e] = self.offsets[self.slot_of[e], :2]
+                self._match_slots(int(e), start[k], 0, None)
         self.state[idx] = start
         if self._held_setpoint is not None:  # the hold (a setpoint at the quadrotor) from the start
             self._held_setpoint.reshape(b, n, 7)[idx, :, :3] = start[:, :, POS]
@@ -323,6 +321,20 @@ class FormationCore:
         full[idx] = obs
         self._obs = full
         return full
+
+    def _match_slots(self, env: int, state: NDArray, step: int, live: NDArray | None) -> None:
+        """Match env ``env``'s quadrotors at ``state`` (N, 12), those ``live`` (default all), to
+        the slots as they are at agent step ``step`` (:func:`formation_env.formation.assign_slots`)."""
+        slots = self._leader_table[step, :2] + self.offsets[:, :2]
+        self.slot_of[env] = assign_slots(state[:, X : Y + 1], slots, live)
+        self.agent_offsets[env] = self.offsets[self.slot_of[env], :2]
+
+    def _rematch_slots(self, active: NDArray) -> None:
+        """slot_reassign_every: the environments due re-match the quadrotors that flew the step
+        (``active`` (B, N)) where they are now, to the slots where they are now."""
+        due = (self.steps % self.config.slot_reassign_every == 0) & active.any(axis=1)
+        for e in np.flatnonzero(due):
+            self._match_slots(int(e), self.state[e], int(self.steps[e]), active[e])
 
     def _advance(self, state, before, kernel_actions, active):
         """The agent step's physics steps; returns ``(min_clearance, min_z)``. With sensing's
@@ -443,6 +455,8 @@ class FormationCore:
                 self._delayed[0][:, STATE_DIM:] = self._observed_speeds.reshape(b * n, ROTORS)
         min_clear, min_z = self._advance(state, before, kernel_actions, flat_active)
         self.steps += 1
+        if c.slot_reassign_every:  # before the sensing: the step's observation and reward see the new match
+            self._rematch_slots(active)
         # Sensing, tests, rewards and the episode's bookkeeping (alive, end flags, accumulators,
         # time to goal) in one compiled pass.
         out, env_flags = kernels.assess(

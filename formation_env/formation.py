@@ -222,10 +222,14 @@ def start_block(shape: str, n: int, spacing: float, slots: NDArray[np.float64], 
     return block + np.array([dx, slots[:, 1].mean()])
 
 
-def assign_slots(starts: ArrayLike, slots: ArrayLike) -> NDArray[np.int64]:
+def assign_slots(starts: ArrayLike, slots: ArrayLike, live: ArrayLike | None = None) -> NDArray[np.int64]:
     """The slot index (n,) of each quadrotor: the matching of ``starts`` (n, 2) to ``slots``
     (n, 2) of least total squared distance, by ``scipy.optimize.linear_sum_assignment`` (the
     Hungarian method's problem, solved exactly; Crouse, IEEE TAES 52(4), 2016).
+
+    ``live`` (n,) bool, default all: only these quadrotors are matched, to any of the n slots
+    (the slots of quadrotors lost in flight can be taken); the others get the slots left over,
+    in increasing order, so the result is still a permutation.
 
     Squared distances, not plain ones: (1) the matching does not change when every slot moves by
     the same vector (the cross term ``-2 d . sum(s_i - g_sigma(i))`` is the same for every
@@ -243,8 +247,11 @@ def assign_slots(starts: ArrayLike, slots: ArrayLike) -> NDArray[np.int64]:
 
     s = np.asarray(starts, dtype=np.float64)
     g = np.asarray(slots, dtype=np.float64)
-    cost = ((s[:, None, :] - g[None, :, :]) ** 2).sum(axis=-1)
+    matched = np.ones(len(s), dtype=bool) if live is None else np.asarray(live, dtype=bool)
+    who = np.flatnonzero(matched)
+    cost = ((s[who, None, :] - g[None, :, :]) ** 2).sum(axis=-1)
     rows, cols = linear_sum_assignment(cost)
     out = np.empty(len(s), dtype=np.int64)
-    out[rows] = cols
+    out[who[rows]] = cols
+    out[~matched] = np.setdiff1d(np.arange(len(g)), cols)  # sorted: the slots left over in order
     return out

@@ -109,6 +109,7 @@ VALUES = {
     "episode_seconds": st.one_of(number(0.05, 40.0), st.sampled_from([1e5, 1e6, 1e7])),
     "success_tolerance": number(0.01, 1.0),
     "slot_assignment": st.sampled_from(["fixed", "hungarian", "auction", None]),
+    "slot_reassign_every": count(0, 3),
     "bounds": _bounds(),
     "reward": nested(formation_env.config.RewardWeights, 0.0, 20.0),
     "quad": nested(formation_env.dynamics.QuadParams, 1e-4, 5.0),

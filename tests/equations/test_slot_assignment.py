@@ -24,6 +24,26 @@ def test_assignment_is_optimal_by_brute_force(n):
         assert _cost(s, g, perm) == pytest.approx(best, rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.parametrize("n,lost", [(3, 1), (5, 2), (6, 1), (6, 5)])
+def test_live_quadrotors_take_the_best_slots_by_brute_force(n, lost):
+    # Quadrotors lost in flight: the live ones are matched to any slots (every injective map
+    # tried), the lost ones get the slots left over in increasing order.
+    rng = np.random.default_rng(10 * n + lost)
+    for _ in range(10):
+        s, g = rng.uniform(-5, 5, (n, 2)), rng.uniform(-5, 5, (n, 2))
+        live = np.ones(n, dtype=bool)
+        live[rng.choice(n, lost, replace=False)] = False
+        perm = F.assign_slots(s, g, live)
+        assert sorted(perm.tolist()) == list(range(n))
+        who = np.flatnonzero(live)
+        best = min(_cost(s[who], g, np.array(p)) for p in itertools.permutations(range(n), len(who)))
+        assert _cost(s[who], g, perm[who]) == pytest.approx(best, rel=1e-12, abs=1e-12)
+        left = sorted(set(range(n)) - set(perm[who].tolist()))
+        assert perm[~live].tolist() == left
+    s = rng.uniform(-5, 5, (n, 2))
+    np.testing.assert_array_equal(F.assign_slots(s, g, np.ones(n, bool)), F.assign_slots(s, g))
+
+
 def test_assignment_does_not_change_when_the_slots_move_together():
     rng = np.random.default_rng(3)
     s, g = rng.uniform(-5, 5, (40, 2)), rng.uniform(-5, 5, (40, 2))

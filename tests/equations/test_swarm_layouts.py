@@ -108,6 +108,12 @@ def test_new_options_are_validated():
         FormationConfig(formation="hexagon")
     with pytest.raises(ConfigError, match="slot_assignment"):
         FormationConfig(slot_assignment=1)
+    with pytest.raises(ConfigError, match=r"slot_reassign_every=2 .*needs slot_assignment='hungarian', got 'fixed'"):
+        FormationConfig(slot_reassign_every=2)
+    for bad in (-1, 1.5, True, None):
+        with pytest.raises(ConfigError, match=r"slot_reassign_every must be a non-negative integer"):
+            FormationConfig(slot_assignment="hungarian", slot_reassign_every=bad)
+    assert FormationConfig(slot_assignment="hungarian", slot_reassign_every=np.int64(3)).slot_reassign_every == 3
 
 
 def test_nearest_distances_of_thousands_without_an_n_by_n_matrix():
