@@ -245,11 +245,13 @@ class APFResidualAction(ActionType):
 
     def kernel_actions(self, actions: NDArray[np.float64], cache: ResidualCache, config: Any) -> NDArray[np.float64]:
         """The base setpoint from the observation the agents just had, corrected where the gate
-        is open, and kept to the APF's own admissibility with ``residual_safety``."""
+        is open, and kept to the APF's own admissibility with ``residual_safety`` (and to
+        ``residual_clearance``)."""
         b, n = actions.shape[:2]
         setpoint = cache.base + np.clip(actions, -1.0, 1.0) * _residual_scale(config) * cache.acts[..., None]
         if config.residual_safety:
-            setpoint = safe_setpoint((cache.repulsors, cache.radii, cache.present), config.apf, setpoint, cache.base)
+            reps = (cache.repulsors, cache.radii, cache.present)
+            setpoint = safe_setpoint(reps, config.apf, setpoint, cache.base, clearance=config.residual_clearance)
         return (setpoint / _position_scale(config)[:3]).reshape(b * n, -1)
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:

@@ -76,6 +76,9 @@ class FormationConfig:
     position_range: tuple[float, float] = (2.0, 1.0)  # m, largest setpoint offset in x/y and in z
     residual_range: tuple[float, float] = (1.0, 0.5)  # m, largest apf_residual correction in x/y and in z
     residual_safety: bool = True  # apf_residual: keep the APF setpoint where the corrected one is not clear
+    # m, apf_residual with residual_safety: the corrected setpoint's line must also keep this
+    # clearance, or the base setpoint's own where that is less (0: only the check above)
+    residual_clearance: float = 0.0
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
     # The vehicle's fields below, quad, gains, limits and sim_dt, left at None take the airframe's
@@ -279,6 +282,7 @@ def _check_fields(c: FormationConfig) -> None:
     V.choice("residual_base", c.residual_base, RESIDUAL_BASES)
     V.choice("residual_gate", c.residual_gate, RESIDUAL_GATES)
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
+    put("residual_clearance", V.non_negative("residual_clearance", c.residual_clearance, c.sensing_radius))
     for name in ("position_range", "residual_range"):
         put(name, V.pair(name, getattr(c, name), 0.0, low_open=True, what="two positive finite numbers (xy, z) in m"))
     for name in ("formation", "start"):

@@ -57,14 +57,28 @@ def repulsors(obs: NDArray, layout: ObservationLayout, quad_radius: float) -> Re
 
 
 def safe_setpoint(
-    reps: Repulsors, params: APFParams, proposed: NDArray, fallback: NDArray, samples: int = 4
+    reps: Repulsors,
+    params: APFParams,
+    proposed: NDArray,
+    fallback: NDArray,
+    samples: int = 4,
+    clearance: float = 0.0,
 ) -> NDArray[np.float64]:
     """``proposed`` setpoints (..., 3) where the straight line to them keeps clear of every sensed
     repulsor (``reps``, from :func:`repulsors`) and they end at least ``params.margin`` from its
     surface (the APF's admissibility); ``fallback`` elsewhere. The line is checked at ``samples``
-    points."""
+    points.
+
+    ``clearance`` > 0 (m): the line must also keep at least ``clearance`` from every contact
+    surface, or as much as the line to ``fallback`` keeps where that is less. So a correction
+    never takes a quadrotor closer to a repulsor than its base setpoint does, nor within
+    ``clearance`` where the base keeps more; where the base itself passes closer (deep in a trap)
+    the correction may go as close as it."""
     clear = _along_lines(proposed[..., None, :2], reps, samples)[..., 0, :]  # (..., S)
     ok = (clear[..., :-1].min(axis=-1, initial=np.inf) >= 0.0) & (clear[..., -1] >= params.margin)
+    if clearance > 0.0:
+        base = _along_lines(fallback[..., None, :2], reps, samples)[..., 0, :].min(axis=-1)
+        ok &= clear.min(axis=-1) >= np.minimum(clearance, base)
     return np.where(ok[..., None], proposed, fallback)
 
 

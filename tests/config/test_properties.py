@@ -102,6 +102,7 @@ VALUES = {
     "position_range": pair(0.1, 3.0),
     "residual_range": pair(0.1, 2.0),
     "residual_safety": st.one_of(st.booleans(), JUNK),
+    "residual_clearance": number(0.0, 0.5),
     "residual_base": st.sampled_from(["apf", "apf_los", "los", None]),
     "residual_gate": st.sampled_from(["search", "diverted", "always"]),
     "sim_dt": st.one_of(st.sampled_from([0.005, 0.01, 0.02, 0.025, 0.05, 0.1]), number(0.001, 0.3)),

@@ -55,6 +55,8 @@ def test_start_noise_that_leaves_the_bounds_is_refused():
         ("sim_dt", 1e100, r"sim_dt must be a finite number in \(0, 1\], got 1e\+100"),
         ("episode_seconds", "35", "episode_seconds must be a finite number .*got '35' of type str"),
         ("residual_safety", 1, "residual_safety must be True or False, got 1"),
+        ("residual_clearance", -0.1, r"residual_clearance must be a finite number in \[0, 2\], got -0.1"),
+        ("residual_clearance", 2.5, r"residual_clearance must be a finite number in \[0, 2\], got 2.5"),
         ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
         ("obstacles", [(6, 3), (1, 9), (-3, 1)], r"obstacles must be an \(M, 3\) array .*got shape \(3, 2\)"),
         ("obstacles", [(6.0, 3.0, 0.3), (1.0, 9.0)], "obstacles must be .*rows of different lengths"),

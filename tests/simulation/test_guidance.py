@@ -76,3 +76,44 @@ def test_line_of_sight_batched_equals_one_at_a_time():
         one = line_of_sight(sp[i], active[i], tuple(r[i] for r in reps), P)
         assert np.array_equal(out.reshape(40, 3)[i], one)
     assert not np.array_equal(out.reshape(40, 3), sp)  # some lines were not clear
+
+
+def _ahead(x):
+    """Setpoints (k, 3) x m straight ahead, toward a cylinder at (1, 0) of contact radius 0.45:
+    each line's least clearance is its end's, 0.55 - x (the samples lie on the axis)."""
+    return np.array([[v, 0.0, 0.0] for v in x])
+
+
+def test_residual_clearance_keeps_a_correction_no_closer_than_it_or_the_base():
+    from formation_env.guidance import line_clearance, safe_setpoint
+
+    reps = (np.array([[[1.0, 0.0]]] * 4), np.full((4, 1), 0.45), np.ones((4, 1), bool))
+    # Bases 0.35 m and 0.12 m clear; corrections 0.11, 0.20, 0.11 and 0.13 m clear.
+    base = _ahead([0.2, 0.2, 0.43, 0.43])
+    proposed = _ahead([0.44, 0.35, 0.44, 0.42])
+    expected_clear = 0.55 - proposed[:, 0]
+    np.testing.assert_allclose(line_clearance(proposed[:, None, :2], reps)[:, 0], expected_clear, rtol=1e-12)
+    assert np.array_equal(safe_setpoint(reps, P, proposed, base), proposed)  # all admissible (>= 0.1 m)
+    out = safe_setpoint(reps, P, proposed, base, clearance=0.15)
+    # 0.11 < min(0.15, 0.35): base; 0.20 >= 0.15: kept; 0.11 < the base's 0.12: base; 0.13 >= 0.12: kept.
+    assert [np.array_equal(o, p) for o, p in zip(out, proposed)] == [False, True, False, True]
+    assert np.array_equal(out[[0, 2]], base[[0, 2]])
+
+
+def test_the_residual_action_applies_the_configured_clearance():
+    from formation_env.actions import APFResidualAction, ResidualCache
+    from formation_env.scenarios import make_config
+
+    action = APFResidualAction()
+    cache = ResidualCache(
+        _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0]]]]), np.full((1, 1, 1), 0.45),
+        np.ones((1, 1, 1), bool),
+    )  # fmt: skip
+    out = {}
+    for c in (0.0, 0.15):
+        cfg = make_config("paper_obstacle", action_type="apf_residual", residual_clearance=c)
+        push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])  # the correction to 0.44 m ahead
+        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
+        out[c] = action.kernel_actions(push, cache, cfg)[0] * scale
+    np.testing.assert_allclose(out[0.0], [0.44, 0.0, 0.0], atol=1e-12)  # 0.11 m clear: enough without it
+    np.testing.assert_allclose(out[0.15], [0.2, 0.0, 0.0], atol=1e-12)  # the base, 0.35 m clear, kept
