@@ -283,6 +283,11 @@ def _check_fields(c: FormationConfig) -> None:
     V.choice("residual_gate", c.residual_gate, RESIDUAL_GATES)
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
     put("residual_clearance", V.non_negative("residual_clearance", c.residual_clearance, c.sensing_radius))
+    if c.residual_clearance and not c.residual_safety:
+        raise ConfigError(
+            f"residual_clearance={c.residual_clearance} is a part of residual_safety's check, which is off; "
+            "valid: residual_safety=True, or residual_clearance=0"
+        )
     for name in ("position_range", "residual_range"):
         put(name, V.pair(name, getattr(c, name), 0.0, low_open=True, what="two positive finite numbers (xy, z) in m"))
     for name in ("formation", "start"):

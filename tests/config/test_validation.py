@@ -395,3 +395,9 @@ def test_reference_scores_writes_both_files_atomically(tmp_path):
     assert data["results"]["paper_open"]["pd"]["success"]["n"] == 2
     assert "## paper_open" in (tmp_path / "ref.md").read_text()
     assert sorted(os.listdir(tmp_path)) == ["ref.json", "ref.md"]
+
+
+def test_a_residual_clearance_without_the_residual_safety_check_is_refused():
+    with pytest.raises(ConfigError, match=r"residual_clearance=0.1 is a part of residual_safety's check, which is off"):
+        formation_env.make_config("forest", action_type="apf_residual", residual_clearance=0.1, residual_safety=False)
+    assert formation_env.make_config("forest", residual_clearance=0.1).residual_clearance == 0.1
