@@ -55,10 +55,24 @@ def test_position_model_flies_without_nan():
 def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario():
     meta, shipped = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), load_meta(os.path.join(ROOT, SHIPPED_MODEL))
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
-    # The same action, observation and residual settings (the shipped model's JSON predates NOT_CARRIED).
-    assert meta["env"] == {k: v for k, v in shipped["env"].items() if k not in NOT_CARRIED}
+    # The same action, observation and residual settings as the shipped model was trained with
+    # (its JSON predates NOT_CARRIED; its run-time settings were set after training).
+    later = shipped["run_time_settings"]
+    assert meta["env"] == {k: v for k, v in shipped["env"].items() if k not in NOT_CARRIED and k not in later}
     assert meta["training_reward"] == shipped["training_reward"]
     assert meta["hyperparameters"] == shipped["hyperparameters"]
+
+
+def test_the_shipped_model_flies_with_the_clearance_shield_set_after_training():
+    meta = load_meta(os.path.join(ROOT, SHIPPED_MODEL))
+    later = meta["run_time_settings"]["residual_clearance"]
+    assert meta["env"]["residual_clearance"] == later["value"] == 0.1 and later["trained_with"] == 0.0
+    assert meta["config"].get("residual_clearance", 0.0) == later["trained_with"]  # its training config
+    from baselines.evaluate import config_for
+
+    shipped = os.path.join(ROOT, SHIPPED_MODEL)
+    assert config_for(shipped, "forest").residual_clearance == 0.1  # carried to every evaluation
+    assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
 
 
 def test_randomised_model_flies_the_randomised_crazyflie_without_nan():
