@@ -74,11 +74,12 @@ def safe_setpoint(
     never takes a quadrotor closer to a repulsor than its base setpoint does, nor within
     ``clearance`` where the base keeps more; where the base itself passes closer (deep in a trap)
     the correction may go as close as it."""
-    clear = _along_lines(proposed[..., None, :2], reps, samples)[..., 0, :]  # (..., S)
+    ends = proposed[..., None, :2] if clearance <= 0.0 else np.stack([proposed[..., :2], fallback[..., :2]], axis=-2)
+    lines = _along_lines(ends, reps, samples)  # (..., 1 or 2, S): the proposed line (and the fallback's)
+    clear = lines[..., 0, :]
     ok = (clear[..., :-1].min(axis=-1, initial=np.inf) >= 0.0) & (clear[..., -1] >= params.margin)
     if clearance > 0.0:
-        base = _along_lines(fallback[..., None, :2], reps, samples)[..., 0, :].min(axis=-1)
-        ok &= clear.min(axis=-1) >= np.minimum(clearance, base)
+        ok &= clear.min(axis=-1) >= np.minimum(clearance, lines[..., 1, :].min(axis=-1))
     return np.where(ok[..., None], proposed, fallback)
 
 
