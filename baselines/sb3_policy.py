@@ -228,15 +228,21 @@ class SB3Policy(Policy):
         # VecNormalize's observation statistics, applied as it applies them (clip at 10).
         self.obs_norm = None if obs_norm is None else (np.asarray(obs_norm[0]), np.sqrt(np.asarray(obs_norm[1]) + 1e-8))
         want = self.model.observation_space.shape
-        if want != (self.layout.dim,):
+        # A centralised critic's model (baselines.sb3_critic) observes its agent's entries and then
+        # the global state, which only its value function reads: zeros stand in for the state.
+        actor = getattr(self.model.policy, "actor_obs_dim", want[0])
+        if actor != self.layout.dim:
             raise ValueError(
-                f"the model observes {want} but this config gives ({self.layout.dim},): evaluate it with "
-                f"its own settings ({', '.join(SPACE_KEYS)})"
+                f"the model's actor observes ({actor},) but this config gives ({self.layout.dim},): evaluate it "
+                f"with its own settings ({', '.join(SPACE_KEYS)})"
             )
+        self._state_pad = want[0] - actor
 
     def act(self, obs: NDArray) -> NDArray[np.float32]:
         obs = np.asarray(obs, dtype=np.float32)
         flat = obs.reshape(-1, obs.shape[-1])
+        if self._state_pad:
+            flat = np.concatenate([flat, np.zeros((flat.shape[0], self._state_pad), np.float32)], axis=1)
         if self.obs_norm is not None:
             flat = np.clip((flat - self.obs_norm[0]) / self.obs_norm[1], -10.0, 10.0).astype(np.float32)
         actions, _ = self.model.predict(flat, deterministic=self.deterministic)

@@ -262,11 +262,14 @@ def make_settings(
     max_minutes: float = 0.0,
     mix: Sequence[tuple[str, int]] = (),
     init_from: str = "",
+    critic_state: bool = False,
 ) -> dict[str, Any]:
     """The settings of a run (what a checkpoint keeps and ``--resume`` reuses), checked. ``mix``:
     more ``(scenario, formations)`` parts beside ``scenario``'s ``num_envs`` formations (formations
     of other sizes, :func:`formation_env.sb3.make_mixed_vec_env`); ``init_from``: a saved model
-    whose parameters and observation statistics the run starts from (:func:`start_from_model`)."""
+    whose parameters and observation statistics the run starts from (:func:`start_from_model`);
+    ``critic_state``: PPO's value function also sees the formation's global state, the actor its
+    agent's observation only (:mod:`baselines.sb3_critic`)."""
     settings = dict(
         algo=algo,
         scenario=scenario,
@@ -281,6 +284,7 @@ def make_settings(
         max_minutes=max_minutes,
         mix=[list(part) for part in mix],
         init_from=str(init_from),
+        critic_state=critic_state,
         env_overrides=dict(env_overrides or {}),
         hyper=dict(hyper or {}),
         reward=dict(reward or {}),
@@ -324,6 +328,19 @@ def check_settings(s: dict[str, Any], resuming: bool = False) -> None:
             raise ValueError(f"--mix {scenario}:{formations}: unknown scenario {scenario!r}; valid: {scenario_names()}")
         if not _is_int(formations) or formations < 1:
             raise ValueError(f"--mix {scenario}:{formations}: the formations must be an integer >= 1")
+    critic = s.get("critic_state", False)  # runs checkpointed before the flag have none
+    if not isinstance(critic, bool):
+        raise ValueError(f"--critic-state {critic!r}: must be true or false")
+    if critic and s["algo"] != "ppo":
+        raise ValueError(
+            f"--critic-state with --algo {s['algo']}: the centralised value function is PPO's "
+            "(SAC's critics are Q(s, a) on the agent's observation); use --algo ppo"
+        )
+    if critic and s["mix"]:
+        raise ValueError(
+            "--critic-state with --mix: the global state's size depends on the agent count, so formations of "
+            "several sizes have no one observation space; train one size"
+        )
     if not _is_num(s["max_minutes"]) or s["max_minutes"] < 0:
         raise ValueError(f"--max-minutes {s['max_minutes']!r}: must be a number >= 0 (0: no limit)")
     for key, flag in (("env_overrides", "--env"), ("hyper", "--hyper"), ("reward", "--reward")):
@@ -492,6 +509,7 @@ class _Run:
                 "num_envs": s["num_envs"],
                 **({"mix": s["mix"]} if s["mix"] else {}),
                 **({"init_from": self.init_from} if self.init_from else {}),
+                **({"critic_state": True} if s.get("critic_state") else {}),
                 "slots": venv.num_envs,
                 "threads": s["threads"],
                 "training_seconds": self.seconds(),
@@ -786,9 +804,11 @@ def train(
     max_minutes: float = 0.0,
     mix: Sequence[tuple[str, int]] = (),
     init_from: str = "",
+    critic_state: bool = False,
 ) -> dict[str, Any]:
     """Train a new run into ``out``; returns what ``model.json`` holds. ``hyper`` holds JSON values
-    only; ``init_from``, a saved model to start from (fine-tuning)."""
+    only; ``init_from``, a saved model to start from (fine-tuning); ``critic_state``, a centralised
+    value function (:mod:`baselines.sb3_critic`)."""
     settings = make_settings(
         algo,
         scenario,
@@ -807,6 +827,7 @@ def train(
         max_minutes,
         mix,
         init_from,
+        critic_state,
     )
     check_out(out)
     if list_checkpoints(out):
@@ -842,6 +863,7 @@ def _train(
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
+    from baselines.sb3_critic import CentralisedCriticPolicy
     from formation_env.sb3 import make_mixed_vec_env, make_vec_env
     from formation_env.threads import start_numba_threads
 
@@ -865,11 +887,14 @@ def _train(
             parts = [(s["scenario"], s["num_envs"]), *map(tuple, s["mix"])]
             inner = make_mixed_vec_env(parts, **train_settings)
         else:
-            inner = make_vec_env(s["num_envs"], s["scenario"], **train_settings)
+            critic = s.get("critic_state", False)
+            inner = make_vec_env(s["num_envs"], s["scenario"], critic_state=critic, **train_settings)
+            if critic:
+                params["policy_kwargs"] = {**params.get("policy_kwargs", {}), "actor_obs_dim": inner.actor_dim}
         venv = VecNormalize(VecMonitor(inner), gamma=params["gamma"])
         venv.seed(s["seed"])
         model = cls(
-            "MlpPolicy",
+            CentralisedCriticPolicy if s.get("critic_state") else "MlpPolicy",
             venv,
             seed=s["seed"],
             device="cpu",
@@ -959,6 +984,7 @@ _RESUMED_FLAGS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "max_minutes": lambda s: s["max_minutes"],
     "mix": lambda s: s["mix"],
     "init_from": lambda s: s["init_from"],
+    "critic_state": lambda s: s.get("critic_state", False),
     "reward": lambda s: s["reward"],
     "hyper": lambda s: s["hyper"],
     "action_type": lambda s: {**ENV_DEFAULTS, **s["env_overrides"]}["action_type"],
@@ -1032,6 +1058,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="start from a saved model's parameters and observation statistics (fine-tuning), e.g. "
         "baselines/models/ppo_apf_residual.zip: the same algorithm, action type and observation size",
     )
+    ap.add_argument(
+        "--critic-state",
+        action="store_true",
+        help="a centralised critic (PPO): the value function also sees the formation's global state, the "
+        "policy only its quadrotor's observation (baselines/sb3_critic.py)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     unset = object()
     args = ap.parse_args(argv, namespace=argparse.Namespace(**{a.dest: unset for a in ap._actions if a.dest != "help"}))
@@ -1072,6 +1104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.max_minutes,
             mix,
             args.init_from,
+            args.critic_state,
         )
     except ValueError as e:
         ap.error(str(e))
@@ -1130,6 +1163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             max_minutes=args.max_minutes,
             mix=mix,
             init_from=args.init_from,
+            critic_state=args.critic_state,
         )
     except (TypeError, ValueError) as e:
         ap.error(str(e))

@@ -18,6 +18,12 @@ slots also get ``info["formation_episode"]``, the metrics of ``baselines.evaluat
 noisy sensing model, ``info["formation_randomisation"]``, the episode's noise levels). The info dicts
 of slots that did not end in a step are shared and read-only (writing to one raises; copy it).
 
+For a centralised critic, ``critic_state=True`` appends the environment's global state
+(``FormationCore.global_state``, the PettingZoo env's ``state()``) to every slot's observation:
+entries ``[:actor_dim]`` are the agent's own observation, the rest the state of its formation.
+An actor must read only the first ``actor_dim`` entries (``baselines.sb3_critic``'s policy does),
+so that it flies on its own observation at run time.
+
 What a crashed agent's slot does while its teammates fly on, ``dead_agent=``:
 
 * ``"absorb"`` (default): the slot's episode ends (``done``, terminated, ``terminal_observation``
@@ -115,12 +121,15 @@ class FormationVecEnv(VecEnv):
         scenario: str | None = None,
         dead_agent: str = "absorb",
         render_mode: str | None = None,
+        critic_state: bool = False,
         **config: Any,
     ):
         if dead_agent not in DEAD_AGENT_MODES:
             raise ValueError(f"unknown dead_agent {dead_agent!r}; valid: {list(DEAD_AGENT_MODES)}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array'] or None")
+        if not isinstance(critic_state, (bool, np.bool_)):
+            raise TypeError(f"critic_state must be True or False, got {critic_state!r}")
         self.config = make_config(scenario, **config)
         self.core = FormationCore(self.config, num_envs)
         self.dead_agent = dead_agent
@@ -129,6 +138,11 @@ class FormationVecEnv(VecEnv):
         self.agents_per_env = n = self.config.num_agents
         self._slots = [AgentSlot(self, b, i) for b in range(num_envs) for i in range(n)]
         low, high = self.core.layout.bounds()
+        self.actor_dim = low.shape[0]  # the agent's own observation: the first entries of a slot's
+        self.critic_state = bool(critic_state)
+        if self.critic_state:
+            wide = np.full(self.core.state_dim, 1e4, dtype=np.float32)  # global_state's clip
+            low, high = np.concatenate([low, -wide]), np.concatenate([high, wide])
         super().__init__(
             num_envs * n,
             spaces.Box(low, high, dtype=np.float32),
@@ -143,7 +157,16 @@ class FormationVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return obs.reshape(self.num_envs, -1)
+        return self._slot_obs(obs)
+
+    def _slot_obs(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The slots' observations of the core's ``obs`` (B, N, D): as they are, or followed by
+        their formation's global state (``critic_state``)."""
+        flat = obs.reshape(self.num_envs, -1)
+        if not self.critic_state:
+            return flat
+        state = np.repeat(self.core.global_state(), self.agents_per_env, axis=0)
+        return np.concatenate([flat, state], axis=1)
 
     def step_async(self, actions: NDArray) -> None:
         self._actions = actions
@@ -159,7 +182,7 @@ class FormationVecEnv(VecEnv):
         """:meth:`step_wait` of the checked actions ``a`` (slots, A)."""
         b, n = self.num_formations, self.agents_per_env
         r = self.core.step(a.reshape(b, n, -1))
-        obs = r.obs.reshape(self.num_envs, -1)
+        obs = self._slot_obs(r.obs)
         rewards = r.reward.reshape(-1).astype(np.float32)
         ended = r.terminated.reshape(-1)  # slots whose agent's episode ended in this step
         if self.dead_agent == "reset":
@@ -188,9 +211,10 @@ class FormationVecEnv(VecEnv):
                 info["active"] = False
             infos[k] = info
         if dormant is not None:
-            just_ended = ended & ~slot_env_done
-            if just_ended.any():
-                obs[just_ended] = 0.0
+            # An absorbing slot observes zeros (its formation's state too, with critic_state).
+            zero = (ended & ~slot_env_done) | (dormant & self.critic_state)
+            if zero.any():
+                obs[zero] = 0.0
         if env_done.any():
             ended_envs = np.flatnonzero(env_done)
             for e, metrics in zip(ended_envs.tolist(), self.core.episode_metrics_of(ended_envs)):
@@ -200,7 +224,12 @@ class FormationVecEnv(VecEnv):
                     if drawn:
                         infos[k][RANDOMISATION_KEY] = drawn
             # The reset rows replace theirs in these observations (the terminal ones are copied above).
-            obs = self.core.reset(mask=env_done, in_place=True).reshape(self.num_envs, -1)
+            fresh = self.core.reset(mask=env_done, in_place=True)
+            if self.critic_state:
+                rows = np.repeat(env_done, n)
+                obs[rows] = self._slot_obs(fresh)[rows]
+            else:
+                obs = fresh.reshape(self.num_envs, -1)
         return obs, rewards, dones, infos
 
     # -------------------------------------------------------------- seeding
@@ -330,10 +359,15 @@ class MixedVecEnv(VecEnv):
 
 
 def make_vec_env(
-    num_envs: int = 1, scenario: str | None = None, dead_agent: str = "absorb", **config: Any
+    num_envs: int = 1,
+    scenario: str | None = None,
+    dead_agent: str = "absorb",
+    critic_state: bool = False,
+    **config: Any,
 ) -> FormationVecEnv:
-    """An SB3 VecEnv of ``num_envs`` formations (``num_envs * N`` slots) of ``scenario`` with ``config`` overrides."""
-    return FormationVecEnv(num_envs, scenario, dead_agent=dead_agent, **config)
+    """An SB3 VecEnv of ``num_envs`` formations (``num_envs * N`` slots) of ``scenario`` with ``config``
+    overrides; ``critic_state``: every slot's observation followed by its formation's global state."""
+    return FormationVecEnv(num_envs, scenario, dead_agent=dead_agent, critic_state=critic_state, **config)
 
 
 def make_mixed_vec_env(parts: Sequence[tuple[str, int]], dead_agent: str = "absorb", **config: Any) -> MixedVecEnv:
