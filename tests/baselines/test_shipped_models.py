@@ -52,15 +52,16 @@ def test_position_model_flies_without_nan():
     assert fly_without_nan(policy, core, obs).active.all()  # no quadrotor lost on the open stretch
 
 
-def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario():
+def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_a_larger_correction_cost():
     meta, shipped = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), load_meta(os.path.join(ROOT, SHIPPED_MODEL))
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
     # The same action, observation and residual settings as the shipped model was trained with
     # (its JSON predates NOT_CARRIED; its run-time settings were set after training).
     later = shipped["run_time_settings"]
     assert meta["env"] == {k: v for k, v in shipped["env"].items() if k not in NOT_CARRIED and k not in later}
-    assert meta["training_reward"] == shipped["training_reward"]
     assert meta["hyperparameters"] == shipped["hyperparameters"]
+    # The one change of the recipe (docs/training.md): the effort weight 1.0 instead of 0.3.
+    assert shipped["training_reward"] == {"effort": 0.3} and meta["training_reward"] == {"effort": 1.0}
 
 
 def test_the_shipped_model_flies_with_the_clearance_shield_set_after_training():
