@@ -57,6 +57,8 @@ def test_the_slots_are_the_plain_ones_followed_by_their_formations_state():
                 assert ib[k]["terminal_observation"][d + frac_index(n)] > 0.0
                 assert ob[k, d + frac_index(n)] == 0.0
     assert seen_dormant and seen_end
+    with pytest.raises(TypeError, match="critic_state must be True or False, got 'yes'"):
+        make_vec_env(1, "paper_obstacle", critic_state="yes")
 
 
 def test_the_actor_reads_only_its_agents_entries_and_the_critic_all():
