@@ -138,7 +138,7 @@ class FormationVecEnv(VecEnv):
         self.agents_per_env = n = self.config.num_agents
         self._slots = [AgentSlot(self, b, i) for b in range(num_envs) for i in range(n)]
         low, high = self.core.layout.bounds()
-        self.actor_dim = low.shape[0]  # the agent's own observation: the first entries of a slot's
+        self.actor_dim = low.shape[0]  # a slot's first entries: its agent's own observation
         self.critic_state = bool(critic_state)
         if self.critic_state:
             wide = np.full(self.core.state_dim, 1e4, dtype=np.float32)  # global_state's clip
