@@ -6,6 +6,7 @@ Each loads with its own settings and flies without NaN."""
 import os
 
 import numpy as np
+import pytest
 
 from baselines.reference_scores import RANDOMISED_MODEL, SHIPPED_MODEL
 from baselines.sb3_policy import NOT_CARRIED, SB3Policy, load_meta
@@ -57,21 +58,24 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
     # The same action, observation and residual settings as the shipped model was trained with
     # (its JSON predates NOT_CARRIED; its run-time settings were set after training).
-    later = shipped["run_time_settings"]
-    assert meta["env"] == {k: v for k, v in shipped["env"].items() if k not in NOT_CARRIED and k not in later}
+    def as_trained(m):
+        return {k: v for k, v in m["env"].items() if k not in NOT_CARRIED and k not in m["run_time_settings"]}
+
+    assert as_trained(meta) == as_trained(shipped)
     assert meta["hyperparameters"] == shipped["hyperparameters"]
     # The one change of the recipe (docs/training.md): the effort weight 1.0 instead of 0.3.
     assert shipped["training_reward"] == {"effort": 0.3} and meta["training_reward"] == {"effort": 1.0}
 
 
-def test_the_shipped_model_flies_with_the_clearance_shield_set_after_training():
-    meta = load_meta(os.path.join(ROOT, SHIPPED_MODEL))
+@pytest.mark.parametrize("model", [SHIPPED_MODEL, RANDOMISED_MODEL])
+def test_the_shipped_models_fly_with_the_clearance_shield_set_after_training(model):
+    meta = load_meta(os.path.join(ROOT, model))
     later = meta["run_time_settings"]["residual_clearance"]
     assert meta["env"]["residual_clearance"] == later["value"] == 0.1 and later["trained_with"] == 0.0
     assert meta["config"].get("residual_clearance", 0.0) == later["trained_with"]  # its training config
     from baselines.evaluate import config_for
 
-    shipped = os.path.join(ROOT, SHIPPED_MODEL)
+    shipped = os.path.join(ROOT, model)
     assert config_for(shipped, "forest").residual_clearance == 0.1  # carried to every evaluation
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
 
