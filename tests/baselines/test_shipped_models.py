@@ -56,6 +56,7 @@ def test_position_model_flies_without_nan():
 def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_a_larger_correction_cost():
     meta, shipped = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), load_meta(os.path.join(ROOT, SHIPPED_MODEL))
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
+
     # The same action, observation and residual settings as the shipped model was trained with
     # (its JSON predates NOT_CARRIED; its run-time settings were set after training).
     def as_trained(m):
