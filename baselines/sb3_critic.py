@@ -20,7 +20,6 @@ from typing import Any
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
-from stable_baselines3.common.utils import get_device
 from torch import nn
 
 
@@ -39,13 +38,10 @@ class ActorSliceMlpExtractor(MlpExtractor):
             raise ValueError(f"actor_obs_dim must be in [1, {feature_dim}] (the observation's size), got {actor_dim}")
         super().__init__(feature_dim, net_arch, activation_fn, device)
         self.actor_dim = actor_dim
-        layers: list[nn.Module] = []
-        last = actor_dim
-        for width in net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch:
-            layers += [nn.Linear(last, width), activation_fn()]
-            last = width
-        self.policy_net = nn.Sequential(*layers).to(get_device(device))
-        self.latent_dim_pi = last
+        # SB3's own policy network, built again for the actor's inputs (its layers only: the
+        # generator's draws are those of the layers the actor keeps).
+        pi = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
+        self.policy_net = MlpExtractor(actor_dim, {"pi": pi}, activation_fn, device).policy_net
 
     def forward_actor(self, features: th.Tensor) -> th.Tensor:
         return self.policy_net(features[..., : self.actor_dim])

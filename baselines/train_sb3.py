@@ -883,18 +883,18 @@ def _train(
     )  # the code this session runs
     if checkpoint is None:
         inner: VecEnv
+        critic = s.get("critic_state", False)  # runs checkpointed before the flag have none
         if s["mix"]:
             parts = [(s["scenario"], s["num_envs"]), *map(tuple, s["mix"])]
             inner = make_mixed_vec_env(parts, **train_settings)
         else:
-            critic = s.get("critic_state", False)
             inner = make_vec_env(s["num_envs"], s["scenario"], critic_state=critic, **train_settings)
             if critic:
                 params["policy_kwargs"] = {**params.get("policy_kwargs", {}), "actor_obs_dim": inner.actor_dim}
         venv = VecNormalize(VecMonitor(inner), gamma=params["gamma"])
         venv.seed(s["seed"])
         model = cls(
-            CentralisedCriticPolicy if s.get("critic_state") else "MlpPolicy",
+            CentralisedCriticPolicy if critic else "MlpPolicy",
             venv,
             seed=s["seed"],
             device="cpu",

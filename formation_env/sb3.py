@@ -157,16 +157,12 @@ class FormationVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return self._slot_obs(obs)
-
-    def _slot_obs(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """The slots' observations of the core's ``obs`` (B, N, D): as they are, or followed by
-        their formation's global state (``critic_state``)."""
         flat = obs.reshape(self.num_envs, -1)
-        if not self.critic_state:
-            return flat
-        state = np.repeat(self.core.global_state(), self.agents_per_env, axis=0)
-        return np.concatenate([flat, state], axis=1)
+        return np.concatenate([flat, self._slot_states()], axis=1) if self.critic_state else flat
+
+    def _slot_states(self) -> NDArray[np.float32]:
+        """Every slot's formation's global state as it is now (slots, S), for ``critic_state``."""
+        return np.repeat(self.core.global_state(), self.agents_per_env, axis=0)
 
     def step_async(self, actions: NDArray) -> None:
         self._actions = actions
@@ -182,7 +178,7 @@ class FormationVecEnv(VecEnv):
         """:meth:`step_wait` of the checked actions ``a`` (slots, A)."""
         b, n = self.num_formations, self.agents_per_env
         r = self.core.step(a.reshape(b, n, -1))
-        obs = self._slot_obs(r.obs)
+        obs = r.obs.reshape(self.num_envs, -1)
         rewards = r.reward.reshape(-1).astype(np.float32)
         ended = r.terminated.reshape(-1)  # slots whose agent's episode ended in this step
         if self.dead_agent == "reset":
@@ -205,16 +201,17 @@ class FormationVecEnv(VecEnv):
         # The core's observation of an agent already out of the episode is zeros: the absorbing one.
         done_idx = np.flatnonzero(dones)
         terminal = obs[done_idx]  # a copy (fancy indexing): its rows stay as they are now
+        if self.critic_state and done_idx.size:  # with the state of the episode's end, before any reset
+            terminal = np.concatenate([terminal, self._slot_states()[done_idx]], axis=1)
         for j, k in enumerate(done_idx.tolist()):
             info = {"terminal_observation": terminal[j], "TimeLimit.truncated": bool(truncated[k])}
             if dormant is not None and dormant[k]:
                 info["active"] = False
             infos[k] = info
         if dormant is not None:
-            # An absorbing slot observes zeros (its formation's state too, with critic_state).
-            zero = (ended & ~slot_env_done) | (dormant & self.critic_state)
-            if zero.any():
-                obs[zero] = 0.0
+            just_ended = ended & ~slot_env_done
+            if just_ended.any():
+                obs[just_ended] = 0.0
         if env_done.any():
             ended_envs = np.flatnonzero(env_done)
             for e, metrics in zip(ended_envs.tolist(), self.core.episode_metrics_of(ended_envs)):
@@ -224,12 +221,12 @@ class FormationVecEnv(VecEnv):
                     if drawn:
                         infos[k][RANDOMISATION_KEY] = drawn
             # The reset rows replace theirs in these observations (the terminal ones are copied above).
-            fresh = self.core.reset(mask=env_done, in_place=True)
-            if self.critic_state:
-                rows = np.repeat(env_done, n)
-                obs[rows] = self._slot_obs(fresh)[rows]
-            else:
-                obs = fresh.reshape(self.num_envs, -1)
+            obs = self.core.reset(mask=env_done, in_place=True).reshape(self.num_envs, -1)
+        if self.critic_state:
+            state = self._slot_states()  # after the resets: the state every slot's next action sees
+            if dormant is not None:
+                state[dormant] = 0.0  # an absorbing slot observes zeros, its formation's state too
+            obs = np.concatenate([obs, state], axis=1)
         return obs, rewards, dones, infos
 
     # -------------------------------------------------------------- seeding
