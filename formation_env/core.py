@@ -272,6 +272,8 @@ class FormationCore:
             if len(seeds) == b and len(idx) != b:
                 seeds = [seeds[i] for i in idx]
             seeds = [V.seed(s, f"seeds[{k}]") for k, s in enumerate(seeds)]
+        if len(idx) == 0:  # nothing to start: the last observations as they are
+            return self._obs if in_place else self._obs.copy()
         c = self.config
         n = self.num_agents
         noise = np.empty((len(idx), n, 2))

@@ -8,6 +8,7 @@ from formation_env.actions import ACTION_TYPES
 from formation_env.core import FormationCore
 from formation_env.kernels import PARALLEL_THRESHOLD
 from formation_env.kernels import records as R
+from formation_env.scenarios.sensing import REALISTIC
 
 
 @pytest.mark.parametrize("action_type", list(ACTION_TYPES))
@@ -111,6 +112,19 @@ def test_masked_reset_in_place_keeps_the_other_rows():
     assert same is r.obs and np.array_equal(same[~mask], before[~mask])
     fresh = FormationCore(formation_env.make_config("paper_obstacle"), 4)
     assert np.array_equal(same[mask], fresh.reset(seeds=[0, 7, 0, 8])[mask])
+
+
+@pytest.mark.parametrize("scenario", ["paper_obstacle", "cf_forest_strong_wind"])
+def test_a_reset_of_no_environment_changes_nothing(scenario):
+    core = FormationCore(formation_env.make_config(scenario, sensing=REALISTIC), 3)
+    core.reset(seeds=[0, 1, 2])
+    r = core.step(np.zeros((3, 3, core.action_dim)))
+    state, obs = core.state.copy(), r.obs.copy()
+    for kwargs in ({}, {"seeds": [4, 5, 6]}, {"in_place": True}):
+        out = core.reset(mask=np.zeros(3, dtype=bool), **kwargs)
+        assert np.array_equal(out, obs) and np.array_equal(core.state, state)
+        assert (out is r.obs) == bool(kwargs.get("in_place"))
+    assert np.array_equal(core.step(np.zeros((3, 3, core.action_dim))).obs.shape, obs.shape)
 
 
 def test_a_deep_copy_steps_on_its_own_arrays():
