@@ -90,6 +90,16 @@ class VehicleRandomisation:
         return dataclasses.asdict(self)
 
 
+def stream_key(rng: np.random.Generator) -> np.uint64:
+    """A 64-bit key for a compiled counter-based stream, drawn from ``rng``: the bits of
+    ``rng.integers(0, 2**64, dtype=np.uint64)``. On numpy's PCG64 (every environment's generator)
+    a draw over the whole range is one raw 64-bit output, taken directly at an eighth of the
+    cost (a reset draws two per environment); another bit generator draws through ``integers``."""
+    if type(rng.bit_generator) is np.random.PCG64:
+        return np.uint64(rng.bit_generator.random_raw())
+    return rng.integers(0, 2**64, dtype=np.uint64)
+
+
 class FactorDraw:
     """Draws of the ranges ``names`` of ``ranges`` (see :meth:`draw`), set up once per core."""
 

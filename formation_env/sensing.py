@@ -68,6 +68,7 @@ from formation_env.observations import (
     VELOCITY,
     ObservationLayout,
 )
+from formation_env.randomisation import stream_key
 
 # The noisy quantities, in this order everywhere (units: m, m/s, rad, rad/s, m, m, m/s, m, m).
 QUANTITIES = (
@@ -288,10 +289,11 @@ class Sensing:
         n = self.num_agents
         if nz.noisy:
             lo, hi = nz.level_range
+            randomised = nz.randomised  # once: the property builds its arrays at every call
             for e in idx:
                 rng = rngs[e]
-                self.scale[e] = rng.uniform(lo, hi, size=len(QUANTITIES)) if nz.randomised else lo
-                self.rng[e] = rng.integers(0, 2**64, dtype=np.uint64)
+                self.scale[e] = rng.uniform(lo, hi, size=len(QUANTITIES)) if randomised else lo
+                self.rng[e] = stream_key(rng)
             self.white[idx] = self.scale[idx] * nz.white
             self.bias_sd[idx] = self.scale[idx] * nz.bias
             flat = obs.reshape(len(idx) * n, -1)

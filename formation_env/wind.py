@@ -50,6 +50,7 @@ batch gives every environment the bits it gets alone.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -158,16 +159,26 @@ def model_coefficients(wind: WindParams, altitude: float, h: float) -> NDArray[n
 
 def stationary_start(wind: WindParams, altitude: float, rng: np.random.Generator) -> NDArray[np.float64]:
     """A draw (STATE_ROWS,) of the turbulence filters' state from their stationary distribution."""
-    v = wind.convection_speed
-    lu, lv, lw, su, sv, sw = dryden_low_altitude(altitude, wind.w20)
+    su, d1, d2, d3, d4 = _stationary_scales(wind, altitude)
     n = rng.standard_normal(STATE_ROWS)
     out = np.empty(STATE_ROWS)
     out[0] = su * n[0]
-    for k, length in ((1, lv), (3, lw)):
-        a = v / length
-        out[k] = n[k] / (2.0 * a**1.5)  # sqrt(1 / (4 a^3))
-        out[k + 1] = n[k + 1] / (2.0 * math.sqrt(a))  # sqrt(1 / (4 a))
+    out[1] = n[1] / d1
+    out[2] = n[2] / d2
+    out[3] = n[3] / d3
+    out[4] = n[4] / d4
     return out
+
+
+@functools.lru_cache(maxsize=256)
+def _stationary_scales(wind: WindParams, altitude: float) -> tuple[float, float, float, float, float]:
+    """``sigma_u`` and the divisors of the v and w filters' stationary deviations,
+    ``2 a^1.5 = 1 / sqrt(1 / (4 a^3))`` and ``2 sqrt(a) = 1 / sqrt(1 / (4 a))``, ``a = V / L``: made
+    once per wind (a reset of every environment would make them again)."""
+    v = wind.convection_speed
+    lu, lv, lw, su, sv, sw = dryden_low_altitude(altitude, wind.w20)
+    av, aw = v / lv, v / lw
+    return su, 2.0 * av**1.5, 2.0 * math.sqrt(av), 2.0 * aw**1.5, 2.0 * math.sqrt(aw)
 
 
 def check_wind(wind: WindParams, rotor_airframe: bool) -> None:
