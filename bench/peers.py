@@ -3,7 +3,7 @@
     python bench/peers.py                  # Crazyflow against the full Crazyflie model, alternating (bench/peers.json)
     python bench/peers.py --others         # and the other peers once each, beside our matching rows
     python bench/peers.py --also-paper     # and the same model on the paper's flight (fixed obstacles)
-    NUMBA_NUM_THREADS=1 python bench/peers.py --profile   # only: where a step of the full model goes
+    NUMBA_NUM_THREADS=1 python bench/peers.py --profile [--also-paper]   # only: where a step of the full model goes
 
 The peers run in the virtual environments that ``shared/bench-peers/setup.sh`` makes (``--peers``,
 default ``$PEERS`` or /tmp/formation-peers) with that folder's own scripts (``--bench-peers``,
@@ -263,8 +263,8 @@ def compare(row, results):
 
 
 # ----------------------------------------------------------------------------- profile
-def profile(num_envs, steps=30):
-    """Where a step of :data:`FULL` at ``num_envs`` x 3 goes: each part of ``FormationCore.step``
+def profile(num_envs, row=FULL, steps=30):
+    """Where a step of ``row`` (a row of :data:`OURS`, default :data:`FULL`) at ``num_envs`` x 3 goes: each part of ``FormationCore.step``
     timed inside real steps (wrapped in place), CPU time (``time.process_time``, which other
     processes' load inflates least) and wall time, per agent step; then the integrator's own
     parts, by calling it on the same inputs with parts taken away."""
@@ -274,7 +274,7 @@ def profile(num_envs, steps=30):
     from formation_env.core import FormationCore
     from formation_env.kernels.records import ROTOR_SPEED, Command, Rotors, World
 
-    cfg = full_config()
+    cfg = full_config(OURS[row])
     core = FormationCore(cfg, num_envs)
     core.reset(seeds=list(range(num_envs)))
     spent: dict[str, list[float]] = {}
@@ -342,7 +342,7 @@ def profile(num_envs, steps=30):
     out["reset_us_per_env"] = 1e6 * reset_cpu / max(env_resets, 1)
     out["parts_ms_per_step"] = {}
     print(
-        f"\n{FULL}, {num_envs} x {cfg.num_agents}, {cfg.substeps} physics steps of {cfg.sim_dt * 1e3:g} ms a step, "
+        f"\n{row}, {num_envs} x {cfg.num_agents}, {cfg.substeps} physics steps of {cfg.sim_dt * 1e3:g} ms a step, "
         f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}, load {load():.2f}\n"
         f"  {agent_steps * cfg.agent_dt / total:,.0f} agent-sim-s per CPU s (resets included), "
         f"{out['agent_sim_s_per_cpu_s_without_resets']:,.0f} without; {env_resets / steps:.0f} environments reset "
@@ -379,11 +379,11 @@ def profile(num_envs, steps=30):
     no_obstacles = World(world.agents_per_env, world.obstacles, np.zeros_like(world.obstacle_mask), world.quad_radius)
     open_loop = Command(ROTOR_SPEED, np.ones(4), np.full(4, rl.hover_speed))
 
-    def integrate(command, actions, w, dt, substeps, wind):
+    def integrate(command, actions, w, dt, substeps, wind, control_every=1):
         state, speeds = state0.copy(), speeds0.copy()
-        rotors = Rotors(rl.params, speeds, wind, rl.physics)
+        rotors = Rotors(rl.params, speeds, wind, rl.physics, rl.held.reshape(b * n, 4).copy())
         c0 = time.process_time()
-        kernels.advance_rotors(state, rotors, actions, command, alive, w, core._vehicle, dt, substeps)
+        kernels.advance_rotors(state, rotors, actions, command, alive, w, core._vehicle, dt, substeps, control_every)
         return time.process_time() - c0
 
     def best(fn, reps=7):
@@ -402,7 +402,7 @@ def profile(num_envs, steps=30):
         "  open loop (rotor_speed: no PD cascade, no inverse mixer)": lambda: integrate(
             open_loop, hover, world, h, k, wind
         ),
-        "  at a 10 ms physics step (10 steps)": lambda: integrate(
+        f"  at a {2e3 * h:g} ms physics step ({k // 2} steps)": lambda: integrate(
             core._command, setpoints, world, 2 * h, k // 2, wind[:, ::2].copy()
         ),
     }
@@ -466,6 +466,8 @@ def main(argv=None):
     }
     if args.profile:
         result["profile"] = profile(args.num_envs)
+        if args.also_paper:
+            result["profile_paper"] = profile(args.num_envs, list(OURS)[1])
         out = args.out if args.out != os.path.join(HERE, "peers.json") else os.path.join(HERE, "peers_profile.json")
         with open(out, "w") as f:
             json.dump(result, f, indent=1)

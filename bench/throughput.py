@@ -271,15 +271,15 @@ def sensing_rows(batches=(1, 1024, 4096), min_time=1.0, repeats=5):
 STRONG = {"mean": (0.0, 3.0, 0.0), "w20": 7.7, "gust_amplitude": 2.0, "gust_length": 5.0, "gust_rate": 0.1}
 FEATURES = {
     "paper airframe (0.02 s step)": {},
-    "paper airframe at 5 ms": {"sim_dt": 0.005},
+    "paper airframe at the crazyflie's step": {"sim_dt": 0.01},
     "crazyflie, still air": {"airframe": "crazyflie"},
     "crazyflie + mean wind": {"airframe": "crazyflie", "wind": {"mean": (0.0, 3.0, 0.0)}},
     "crazyflie + turbulence": {"airframe": "crazyflie", "wind": {"w20": 7.7}},
     "crazyflie + gusts": {"airframe": "crazyflie", "wind": {"gust_amplitude": 2.0, "gust_rate": 0.1}},
     "crazyflie + all wind": {"airframe": "crazyflie", "wind": STRONG},
     "crazyflie + all wind, rotor_speed": {"airframe": "crazyflie", "wind": STRONG, "action_type": "rotor_speed"},
-    # 50 ms of observation delay within the 0.1 s agent step: the states of 10 physics steps ago sensed
-    "crazyflie + observation delay within the step": {"airframe": "crazyflie", "sensing": {"observation_substeps": 10}},
+    # 50 ms of observation delay within the 0.1 s agent step: the states of 5 physics steps ago sensed
+    "crazyflie + observation delay within the step": {"airframe": "crazyflie", "sensing": {"observation_substeps": 5}},
     # cf_forest_randomised's vehicle ranges, still air (formation_env.randomisation)
     "crazyflie + vehicle randomisation": {
         "airframe": "crazyflie",

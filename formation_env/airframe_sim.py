@@ -8,7 +8,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env import kernels
-from formation_env.airframes import CRAZYFLIE, CRAZYFLIE_GAINS, CRAZYFLIE_LIMITS, CRAZYFLIE_QUAD, RotorParams
+from formation_env.airframes import (
+    CRAZYFLIE,
+    CRAZYFLIE_GAINS,
+    CRAZYFLIE_LIMITS,
+    CRAZYFLIE_QUAD,
+    CRAZYFLIE_SIM_DT,
+    RotorParams,
+)
 from formation_env.control import SETPOINT_DIM, Gains, Limits
 from formation_env.dynamics import PHI, STATE_DIM, THETA, QuadParams
 from formation_env.kernels.records import ROTOR_SPEED, SETPOINT, Command, Rotors, Vehicle, World, physics_rows
@@ -23,7 +30,7 @@ def fly(
     speeds: NDArray,
     commands: NDArray,
     mode: int = SETPOINT,
-    dt: float = 0.005,
+    dt: float = CRAZYFLIE_SIM_DT,
     substeps: int = 1,
     wind: NDArray | None = None,
     quad: QuadParams = CRAZYFLIE_QUAD,
@@ -31,9 +38,10 @@ def fly(
     gains: Gains = CRAZYFLIE_GAINS,
     limits: Limits = CRAZYFLIE_LIMITS,
     physics: NDArray | None = None,
+    control_every: int = 1,
 ) -> None:
     """Advance ``state`` (n, 12) and rotor ``speeds`` (n, 4) in place by ``substeps`` RK4 steps of
-    ``dt``: ``commands`` (n, 7) setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s
+    ``dt``, the cascade evaluated at the first and every ``control_every``-th: ``commands`` (n, 7) setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s
     (``mode=ROTOR_SPEED``); ``wind`` (3,) m/s, held (default: still air); ``physics`` (n,
     PHYS_ROWS) the vehicles' own physical parameters (default: ``quad`` and ``rotors``, which the
     controller assumes in any case; see :func:`formation_env.kernels.records.physics_rows`)."""
@@ -48,9 +56,10 @@ def fly(
         cmd = np.ascontiguousarray((cmd - mid) / half)
     params = rotors.as_array()
     phys = physics_rows(quad.as_array(), params, n) if physics is None else np.ascontiguousarray(physics, dtype=float)
+    held = np.empty((n, 4))
     kernels.advance_rotors(
-        state, Rotors(params, speeds, w, phys), cmd, command, np.ones(n, dtype=np.bool_), _world(n), vehicle,
-        float(dt), int(substeps),
+        state, Rotors(params, speeds, w, phys, held), cmd, command, np.ones(n, dtype=np.bool_), _world(n), vehicle,
+        float(dt), int(substeps), int(control_every),
     )  # fmt: skip
 
 
@@ -58,7 +67,7 @@ def step_response(
     axis: str,
     size: float = 1.0,
     t_end: float = 10.0,
-    dt: float = 0.005,
+    dt: float = CRAZYFLIE_SIM_DT,
     quad: QuadParams = CRAZYFLIE_QUAD,
     rotors: RotorParams = CRAZYFLIE,
     gains: Gains = CRAZYFLIE_GAINS,

@@ -267,7 +267,11 @@ def drag_acceleration(vx, vy, vz, wx, wy, wz, sphi, cphi, sth, cth, spsi, cpsi, 
 
 # The physics step of the Crazyflie, chosen by the convergence test of docs/physics.md ("Crazyflie:
 # the physics step"): halving it moves APF + PD trajectories by less than 1 cm.
-CRAZYFLIE_SIM_DT = 0.005  # s
+CRAZYFLIE_SIM_DT = 0.01  # s
+# The period of the Crazyflie's discrete cascade (docs/control.md, "Crazyflie"): its rotor commands
+# are held for it, as a flight controller holds its motor outputs between loop iterations. 100 Hz,
+# the rate of the Crazyflie firmware's position loop (its attitude loop runs at 500 Hz).
+CRAZYFLIE_CONTROL_DT = 0.01  # s
 
 
 # The paper's physics step (docs/paper_notes.md, "Integration": halving it moves APF + PD by less than 1 cm).
@@ -285,6 +289,7 @@ def airframe_defaults(name: str, rotors: RotorParams = CRAZYFLIE) -> dict:
             "gains": lambda quad: Gains(),
             "limits": lambda quad: Limits(),
             "sim_dt": PAPER_SIM_DT,
+            "control_dt": None,
         }
     if name != "crazyflie":
         raise ValueError(f"airframe {name!r} has no defaults; valid: {list(AIRFRAMES)}")
@@ -293,4 +298,5 @@ def airframe_defaults(name: str, rotors: RotorParams = CRAZYFLIE) -> dict:
         "gains": lambda quad: crazyflie_gains(quad, rotors),
         "limits": lambda quad: crazyflie_limits(quad, rotors),
         "sim_dt": CRAZYFLIE_SIM_DT,
+        "control_dt": CRAZYFLIE_CONTROL_DT,
     }

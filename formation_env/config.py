@@ -81,10 +81,14 @@ class FormationConfig:
     residual_clearance: float = 0.0
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
-    # The vehicle's fields below, quad, gains, limits and sim_dt, left at None take the airframe's
-    # own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.005 s); a mapping
-    # replaces those fields of the airframe's own; a value given is flown as given.
+    # The vehicle's fields below, quad, gains, limits, sim_dt and control_dt, left at None take the
+    # airframe's own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.01 s);
+    # a mapping replaces those fields of the airframe's own; a value given is flown as given.
     sim_dt: float = None  # type: ignore[assignment]  # s, RK4 step of the physics
+    # s, the period of a rotor-level airframe's discrete PD cascade (its rotor commands held in
+    # between; the Crazyflie's 0.01 s); None on the paper's airframe, whose cascade is continuous
+    # (evaluated at every RK4 stage)
+    control_dt: float | None = None
     ctrl_dt: float | None = None  # s, agent step; default: the action type's default_ctrl_dt
     episode_seconds: float = 35.0
     success_tolerance: float = 0.1  # m, final formation error that counts as formed
@@ -126,6 +130,11 @@ class FormationConfig:
     @property
     def substeps(self) -> int:
         return int(round(self.agent_dt / self.sim_dt))
+
+    @property
+    def control_every(self) -> int:
+        """Physics steps between evaluations of a rotor-level airframe's cascade (1 on the paper's)."""
+        return 1 if self.control_dt is None else int(round(self.control_dt / self.sim_dt))
 
     @property
     def max_steps(self) -> int:
@@ -348,6 +357,25 @@ def _vehicle_fields(c: FormationConfig, put: Callable[[str, Any], None]) -> None
             value = base if value is None else {**dataclasses.asdict(base), **_known(name, _VEHICLE[name], value)}
         put(name, _nested(name, _VEHICLE[name], value))
     put("sim_dt", own["sim_dt"] if c.sim_dt is None else V.positive("sim_dt", c.sim_dt, V.MAX_SIM_DT))
+    if not c.rotor_level:
+        if c.control_dt is not None:
+            raise ConfigError(
+                f"control_dt={c.control_dt!r}: airframe 'paper' evaluates its cascade at every RK4 stage (a "
+                "continuous controller, eqs. 7-16); valid: None, or airframe='crazyflie'"
+            )
+        return
+    if c.control_dt is None:  # the airframe's period, or every physics step where a step given is longer
+        put("control_dt", max(own["control_dt"], c.sim_dt))
+    else:
+        put("control_dt", V.positive("control_dt", c.control_dt, V.MAX_SIM_DT))
+
+
+def _whole_multiple(name: str, value: float, of_name: str, of: float) -> None:
+    ratio = value / of
+    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
+        raise ConfigError(
+            f"{name} ({value} s) must be a whole multiple of {of_name} ({of} s); it is {ratio:.6g} times it"
+        )
 
 
 def _check_consistency(c: FormationConfig) -> None:
@@ -360,11 +388,10 @@ def _check_consistency(c: FormationConfig) -> None:
             f"airframe='crazyflie' with it, or one of {[n for n, a in ACTION_TYPE_OBJECTS.items() if not a.rotor_level]}"
         )
     dt = c.agent_dt
-    ratio = dt / c.sim_dt
-    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
-        raise ConfigError(
-            f"ctrl_dt ({dt} s) must be a whole multiple of sim_dt ({c.sim_dt} s); it is {ratio:.6g} times it"
-        )
+    _whole_multiple("ctrl_dt", dt, "sim_dt", c.sim_dt)
+    if c.control_dt is not None:
+        _whole_multiple("control_dt", c.control_dt, "sim_dt", c.sim_dt)
+        _whole_multiple("ctrl_dt", dt, "control_dt", c.control_dt)
     if c.substeps > V.MAX_SUBSTEPS:
         raise ConfigError(
             f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most {V.MAX_SUBSTEPS}"
@@ -427,11 +454,13 @@ def _check_consistency(c: FormationConfig) -> None:
         r, dr = c.rotors, c.randomisation
         # The fastest vehicle of the ranges (a faster motor speeds up the cascade's rotor-speed loop too).
         tau = dr.motor_tau[0]
+        assert c.control_dt is not None  # set for every rotor-level airframe (_vehicle_fields)
         V.check_rotor_step(
             r.motor_tau * tau,
             r.speed_loop_tau * tau,
             max(r.drag_xy, r.drag_z) * dr.drag[1] / (c.quad.mass * dr.mass[0]),
             c.sim_dt,
+            c.control_dt,
         )
         if dr.active:
             _check_randomised_vehicle(c)
@@ -443,6 +472,7 @@ def _check_consistency(c: FormationConfig) -> None:
         c.limits.max_torque_xy,
         c.limits.max_torque_z,
         c.sim_dt,
+        c.control_dt,
     )
 
 
@@ -468,6 +498,7 @@ def _check_randomised_vehicle(c: FormationConfig) -> None:
             c.limits.max_torque_xy,
             c.limits.max_torque_z,
             c.sim_dt,
+            c.control_dt,
         )
     except ConfigError as e:
         raise ConfigError(

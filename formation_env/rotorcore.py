@@ -35,7 +35,7 @@ from formation_env.kernels.records import (
     physics_rows,
 )
 from formation_env.kernels.wind import wind_step
-from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw
+from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw, stream_key
 from formation_env.wind import GUST_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
 
 
@@ -59,6 +59,9 @@ class RotorLevel:
         self.params = c.rotors.as_array()
         self.hover_speed = c.rotors.hover_speed(c.quad)
         self.speeds = np.full((b, n, ROTORS), self.hover_speed)
+        # The rotor speed commands flown, held between the cascade's evaluations (set at each agent
+        # step's first physics step, so a reset needs none).
+        self.held = np.full((b, n, ROTORS), self.hover_speed)
         # Each quadrotor's physical parameters (B N, PHYS_ROWS) and the factors drawn for them
         # (VEHICLE_FACTORS, B, N); each environment's wind factors (WIND_FACTORS, B).
         self.ranges = c.randomisation
@@ -94,7 +97,7 @@ class RotorLevel:
         c = self.config
         self.speeds[e] = self.hover_speed
         if self.wind_on:
-            self._key[e] = rng.integers(0, 2**64 - 1, dtype=np.uint64, endpoint=True)
+            self._key[e] = stream_key(rng)
             self._counter[e] = 0
             wind = c.wind
             if self._wind_drawn:
@@ -139,10 +142,13 @@ class RotorLevel:
         if wind.shape[1] > 1 and (first or count != c.substeps):  # the samples of these physics steps
             wind = np.ascontiguousarray(wind[:, first : first + count])
         b, n = self.speeds.shape[:2]
-        rotors = Rotors(self.params, self.speeds.reshape(b * n, ROTORS), wind, self.physics)
-        return kernels.advance_rotors(
-            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, count, min_clearance, min_z, capture
+        rotors = Rotors(
+            self.params, self.speeds.reshape(b * n, ROTORS), wind, self.physics, self.held.reshape(b * n, ROTORS)
         )
+        return kernels.advance_rotors(
+            state, rotors, actions, command, alive, world, vehicle, c.sim_dt, count, c.control_every, first,
+            min_clearance, min_z, capture,
+        )  # fmt: skip
 
     def current_wind(self) -> NDArray[np.float64]:
         """(B, 3) m/s: each environment's wind at the end of the last agent step (zero: still air)."""

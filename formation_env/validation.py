@@ -206,6 +206,20 @@ def pd_poles(kp: float, kd: float, scale: float) -> tuple[complex, complex]:
     return (-b + root) / 2, (-b - root) / 2
 
 
+def zoh_pd_radius(kp: float, kd: float, scale: float, period: float) -> float:
+    """Spectral radius of a PD loop on a double integrator of gain ``scale``, the controller
+    evaluated every ``period`` s and held in between (zero-order hold): one period maps
+    ``(x, v)`` by ``[[1 - a T^2/2, T - b T^2/2], [-a T, 1 - b T]]``, ``a = scale kp``, ``b = scale kd``.
+    The loop is stable when the radius is at most 1."""
+    a, b, t = scale * kp, scale * kd, period
+    if not (math.isfinite(a) and math.isfinite(b)) or max(abs(a), abs(b)) * t > 1e6:
+        return math.inf
+    m11, m12, m21, m22 = 1.0 - a * t * t / 2.0, t - b * t * t / 2.0, -a * t, 1.0 - b * t
+    tr, det = m11 + m22, m11 * m22 - m12 * m21
+    root = cmath.sqrt(complex(tr * tr / 4.0 - det))
+    return max(abs(tr / 2.0 + root), abs(tr / 2.0 - root))
+
+
 def check_dynamics(
     mass: float,
     inertia: tuple[float, float, float],
@@ -214,17 +228,22 @@ def check_dynamics(
     max_torque_xy: float,
     max_torque_z: float,
     sim_dt: float,
+    control_dt: float | None = None,
 ) -> None:
     """Raise ConfigError if the physics step cannot stay finite (docs/reliability.md, "Dynamics").
 
     1. Every PD loop, linearised at hover as in :func:`formation_env.control.pole_placement_gains`
        (altitude ``s^2 + kd_z s + kp_z``; roll, pitch and yaw ``s^2 + kd/I s + kp/I``; x and y,
-       with a fast attitude loop, ``s^2 + g kd s + g kp``), is stable under RK4 at ``sim_dt``:
-       ``|R(lam sim_dt)| <= 1`` for both poles (the controller is evaluated at every RK4 stage,
-       so the discrete loop is RK4 applied to the linear closed loop).
+       with a fast attitude loop, ``s^2 + g kd s + g kp``), is stable as it is evaluated. With
+       ``control_dt`` None (the paper's continuous cascade, evaluated at every RK4 stage, so the
+       discrete loop is RK4 applied to the linear closed loop): ``|R(lam sim_dt)| <= 1`` for both
+       poles. With ``control_dt`` (a rotor-level airframe's discrete cascade, held in between):
+       the loop's zero-order-hold map over ``control_dt`` has spectral radius at most 1
+       (:func:`zoh_pd_radius`).
     2. The saturated torque turns a quadrotor at rest by at most MAX_ATTITUDE_KICK rad in one
-       physics step: ``max_torque / (2 I) sim_dt^2`` (this bounds thrust_torque actions, which
-       bypass the gains, and makes the inertias' physical floor relative to the torques).
+       physics step, or one controller period where it is held longer:
+       ``max_torque / (2 I) dt^2`` (this bounds thrust_torque actions, which bypass the gains,
+       and makes the inertias' physical floor relative to the torques).
     3. ``kd_x / kp_x`` and ``kd_y / kp_y`` (the lag the guidance leads by) are at most MAX_LEAD_TIME s
        when kp > 0: below that, a position loop does nothing within any episode.
     """
@@ -232,6 +251,15 @@ def check_dynamics(
     loops = (("z", 1.0), ("x", g), ("y", g), ("phi", 1.0 / ixx), ("theta", 1.0 / iyy), ("psi", 1.0 / izz))
     for axis, scale in loops:
         kp, kd = gains[f"kp_{axis}"], gains[f"kd_{axis}"]
+        if control_dt is not None:
+            radius = zoh_pd_radius(kp, kd, scale, control_dt)
+            if not radius <= 1.0 + 1e-12:
+                raise ConfigError(
+                    f"gains kp_{axis}={kp:g}, kd_{axis}={kd:g} (with the quad's inertia and g) make the {axis} loop "
+                    f"diverge with the cascade evaluated every control_dt={control_dt:g} s (held in between: "
+                    f"growth {radius:.4g} per period > 1); valid: lower gains or a shorter control_dt"
+                )
+            continue
         for lam in pd_poles(kp, kd, scale):
             amp = rk4_amplification(lam * sim_dt) if cmath.isfinite(lam) else math.inf
             if not amp <= 1.0 + 1e-12:
@@ -241,14 +269,15 @@ def check_dynamics(
                     f"(closed-loop pole {complex(lam):.4g}/s, RK4 amplification {amp:.4g} per step > 1); valid: "
                     f"gains whose poles lam satisfy |R(lam sim_dt)| <= 1 (lower the gains or sim_dt)"
                 )
+    hold, hold_name = (sim_dt, "sim_dt") if control_dt is None else (max(sim_dt, control_dt), "control_dt")
     for name, torque, inert in (("ixx", max_torque_xy, ixx), ("iyy", max_torque_xy, iyy), ("izz", max_torque_z, izz)):
-        kick = torque / (2.0 * inert) * sim_dt**2
+        kick = torque / (2.0 * inert) * hold**2
         if not kick <= MAX_ATTITUDE_KICK:
             raise ConfigError(
                 f"quad.{name}={inert:g} kg m^2 is too small for the torque limit (limits) {torque:g} N m at "
-                f"sim_dt={sim_dt:g} s: "
-                f"the saturated torque turns the quadrotor {kick:.3g} rad in one physics step; valid: "
-                f"torque / (2 {name}) sim_dt^2 <= {MAX_ATTITUDE_KICK} rad"
+                f"{hold_name}={hold:g} s: "
+                f"the saturated torque turns the quadrotor {kick:.3g} rad in one step; valid: "
+                f"torque / (2 {name}) {hold_name}^2 <= {MAX_ATTITUDE_KICK} rad"
             )
     for axis in ("x", "y"):
         kp, kd = gains[f"kp_{axis}"], gains[f"kd_{axis}"]
@@ -259,24 +288,33 @@ def check_dynamics(
             )
 
 
-def check_rotor_step(motor_tau: float, speed_loop_tau: float, drag_over_mass: float, sim_dt: float) -> None:
+def check_rotor_step(
+    motor_tau: float, speed_loop_tau: float, drag_over_mass: float, sim_dt: float, control_dt: float
+) -> None:
     """Raise ConfigError if RK4 at ``sim_dt`` amplifies a rotor-level airframe's fastest real
-    poles: the motor's ``-1/motor_tau``, the cascade's rotor-speed loop ``-1/speed_loop_tau`` and
-    the drag's ``-drag/mass`` (stable while ``sim_dt / tau <= 2.785``, the real-axis bound of
-    RK4's stability region)."""
+    poles, the motor's ``-1/motor_tau`` and the drag's ``-drag/mass`` (stable while
+    ``sim_dt / tau <= 2.785``, the real-axis bound of RK4's stability region), or if the
+    cascade's rotor-speed loop, evaluated every ``control_dt`` and held in between, grows: one
+    period multiplies a rotor's error by ``1 - (motor_tau_nominal / speed_loop_tau)
+    (1 - exp(-control_dt / motor_tau))``, which must stay within [-1, 1]. ``motor_tau`` is the
+    fastest motor flown and ``speed_loop_tau`` the loop's time constant scaled alike (the
+    loop's gain is the nominal ``motor_tau / speed_loop_tau``)."""
     drag_tau = 1.0 / drag_over_mass if drag_over_mass > 0 else math.inf
-    poles = (
-        ("rotors.motor_tau", motor_tau),
-        ("rotors.speed_loop_tau", speed_loop_tau),
-        ("quad.mass / rotors.drag", drag_tau),
-    )
-    for name, tau in poles:
+    for name, tau in (("rotors.motor_tau", motor_tau), ("quad.mass / rotors.drag", drag_tau)):
         amp = rk4_amplification(complex(-sim_dt / tau))
         if not amp <= 1.0 + 1e-12:
             raise ConfigError(
                 f"sim_dt={sim_dt:g} s is too long for {name}={tau:g} s: RK4 amplifies the rotor's pole "
                 f"-1/{tau:g} by {amp:.4g} per step; valid: sim_dt <= 2.78 {name}"
             )
+    factor = 1.0 - (motor_tau / speed_loop_tau) * (1.0 - math.exp(-control_dt / motor_tau))
+    if not abs(factor) <= 1.0 + 1e-12:
+        raise ConfigError(
+            f"control_dt={control_dt:g} s is too long for rotors.speed_loop_tau={speed_loop_tau:g} s with "
+            f"rotors.motor_tau={motor_tau:g} s: the rotor-speed loop, held over control_dt, multiplies a rotor's "
+            f"error by {factor:.4g} a period; valid: control_dt with |1 - (motor_tau / speed_loop_tau) "
+            "(1 - exp(-control_dt / motor_tau))| <= 1 (a shorter control_dt or a slower speed loop)"
+        )
 
 
 # ------------------------------------------------------------------ layouts

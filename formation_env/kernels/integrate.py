@@ -1,5 +1,6 @@
 """Integrate: classical RK4 over eqs. 1-6, the PD cascade (eqs. 7-16) at every stage for the
-setpoint modes, vectorised over agents.
+setpoint modes on the paper's airframe (a discrete cascade on a rotor-level one, below),
+vectorised over agents.
 
 The physics is not written here: :func:`formation_env.dynamics.accelerations` (eqs. 1-6) and
 :func:`formation_env.control.pd_law` (eqs. 7-16) are compiled from their own source and inlined
@@ -22,12 +23,16 @@ The command modes (:mod:`formation_env.kernels.records`), from the actions ``a``
 Rotor-level airframes (:mod:`formation_env.airframes`) go through :func:`advance_rotors`, a
 separate compiled loop (the paper's loop above is left as it was, so its code and bits are
 unchanged): the state grows by the four rotor speeds, the command becomes rotor speed commands
-(through the inverse mixer for ``u1..u4`` and the PD cascade's output), first-order motor
-dynamics, the mixer, eqs. 1-6 (the same :func:`formation_env.dynamics.accelerations`) and the
-linear body drag against the environment's wind, all in the same RK4 step. The controller's part
-(the PD cascade, the inverse mixer, the rotor-speed loop) reads the nominal airframe; the motors,
-the mixer, eqs. 1-6 and the drag read each agent's own physical parameters (``Rotors.physics``,
-the nominal ones or the episode's draws of :mod:`formation_env.randomisation`).
+(through the inverse mixer for ``u1..u4``), and RK4 integrates first-order motor dynamics, the
+mixer, eqs. 1-6 (the same :func:`formation_env.dynamics.accelerations`) and the linear body drag
+against the environment's wind under rotor commands held over the physics step. A setpoint is
+flown by a discrete cascade: the PD cascade, the inverse mixer and the rotor-speed loop evaluated
+at the start of every control period (``control_every`` physics steps) and their rotor commands
+held until the next, as a flight controller runs; with the commands held, the right-hand side
+RK4 sees is smooth, and the step converges at fourth order. The controller reads the nominal
+airframe; the motors, the mixer, eqs. 1-6 and the drag read each agent's own physical
+parameters (``Rotors.physics``, the nominal ones or the episode's draws of
+:mod:`formation_env.randomisation`).
 """
 
 from __future__ import annotations
@@ -373,24 +378,12 @@ def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_cl
 
 # ------------------------------------------------------------------ rotor-level airframes
 @inline
-def _rhs_rotor(s, closed, c, K, L, P, R, wind, Q):
-    """Derivative of the 16-d rotor state ``(12 state, 4 rotor speeds)``; ``c[:4]`` rotor speed
-    commands held (open loop) or ``c`` the setpoint flown by the PD cascade (``closed``). The
-    controller reads the nominal ``P`` (QuadParams) and ``R`` (RotorParams); the rotors, the rigid
-    body and the drag are integrated with the agent's own physical parameters ``Q`` (rows PHYS_*)."""
-    if closed:
-        u1, u2, u3, u4 = _pd(
-            s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
-            c[0], c[1], c[2], c[3], c[4], c[5], c[6], K, L, P[0], P[4],
-        )  # fmt: skip
-        d1, d2, d3, d4 = _cmd(u1, u2, u3, u4, R[0], R[1], R[2], R[3], R[5], R[6])
-        # The rotor-speed loop: lead the command by the measured speed, within the rotor's range.
-        c1 = np.minimum(np.maximum(s[12] + R[9] * (d1 - s[12]), R[5]), R[6])
-        c2 = np.minimum(np.maximum(s[13] + R[9] * (d2 - s[13]), R[5]), R[6])
-        c3 = np.minimum(np.maximum(s[14] + R[9] * (d3 - s[14]), R[5]), R[6])
-        c4 = np.minimum(np.maximum(s[15] + R[9] * (d4 - s[15]), R[5]), R[6])
-    else:
-        c1, c2, c3, c4 = c[0], c[1], c[2], c[3]
+def _rhs_rotor(s, c, P, R, wind, Q):
+    """Derivative of the 16-d rotor state ``(12 state, 4 rotor speeds)`` under the rotor speed
+    commands ``c`` (4), held over the physics step: the rotors, the rigid body and the drag with
+        the agent's own physical parameters ``Q`` (rows PHYS_*), the arm of ``R`` (RotorParams) and g of
+    ``P`` (QuadParams). With the commands held, the right-hand side is smooth in the state, so RK4
+    keeps its fourth order."""
     inv_tau = 1.0 / Q[7]
     u1, u2, u3, u4 = _mix(s[12], s[13], s[14], s[15], R[0], Q[4], Q[5], Q[6])
     a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, Q[0], Q[1], Q[2], Q[3], P[4])
@@ -400,7 +393,7 @@ def _rhs_rotor(s, closed, c, K, L, P, R, wind, Q):
     d = _drag(s[3], s[4], s[5], wind[0], wind[1], wind[2], sphi, cphi, sth, cth, spsi, cpsi, Q[8], Q[9], Q[0])
     return (
         s[3], s[4], s[5], a[0] + d[0], a[1] + d[1], a[2] + d[2], s[9], s[10], s[11], a[3], a[4], a[5],
-        (c1 - s[12]) * inv_tau, (c2 - s[13]) * inv_tau, (c3 - s[14]) * inv_tau, (c4 - s[15]) * inv_tau,
+        (c[0] - s[12]) * inv_tau, (c[1] - s[13]) * inv_tau, (c[2] - s[14]) * inv_tau, (c[3] - s[15]) * inv_tau,
     )  # fmt: skip
 
 
@@ -440,35 +433,58 @@ def _comb16(s, k1, k2, k3, k4, w):
 
 
 @inline
-def _rk4_rotor(s, closed, c, K, L, P, R, wind, Q, h):
-    k1 = _rhs_rotor(s, closed, c, K, L, P, R, wind, Q)
-    k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), closed, c, K, L, P, R, wind, Q)
-    k3 = _rhs_rotor(_axpy16(s, k2, 0.5 * h), closed, c, K, L, P, R, wind, Q)
-    k4 = _rhs_rotor(_axpy16(s, k3, h), closed, c, K, L, P, R, wind, Q)
+def _rk4_rotor(s, c, P, R, wind, Q, h):
+    k1 = _rhs_rotor(s, c, P, R, wind, Q)
+    k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), c, P, R, wind, Q)
+    k3 = _rhs_rotor(_axpy16(s, k2, 0.5 * h), c, P, R, wind, Q)
+    k4 = _rhs_rotor(_axpy16(s, k3, h), c, P, R, wind, Q)
     return _comb16(s, k1, k2, k3, k4, h / 6.0)
 
 
 # Work array rows of the rotor loop: the 16 state variables, the 7 command entries, the 3 wind
-# components, the PHYS_ROWS physical parameters (from row _PHYS).
+# components, the PHYS_ROWS physical parameters (from row _PHYS), the 4 rotor speed commands held
+# over the physics step (from row _HELD).
 _PHYS = _NR + SETPOINT_DIM + 3
-_ROWS_ROTOR = _PHYS + PHYS_ROWS
+_HELD = _PHYS + PHYS_ROWS
+_ROWS_ROTOR = _HELD + 4
 
 
 @inline
-def _rk4_rotor_lane(W, i, closed, K, L, P, R, h):
+def _control_lane(W, i, K, L, P, R):
+    """Agent ``i``'s rotor speed commands from the PD cascade at its current state and setpoint,
+    into rows ``_HELD``: the cascade's ``u1..u4``, the inverse mixer, then the rotor-speed loop
+    (lead the command by the measured speed, within the rotor's range). The controller reads the
+    nominal ``P`` (QuadParams) and ``R`` (RotorParams)."""
+    B = BLOCK
+    u1, u2, u3, u4 = _pd(
+        W[i], W[B + i], W[2 * B + i], W[3 * B + i], W[4 * B + i], W[5 * B + i], W[6 * B + i], W[7 * B + i],
+        W[8 * B + i], W[9 * B + i], W[10 * B + i], W[11 * B + i],
+        W[16 * B + i], W[17 * B + i], W[18 * B + i], W[19 * B + i], W[20 * B + i], W[21 * B + i], W[22 * B + i],
+        K, L, P[0], P[4],
+    )  # fmt: skip
+    d1, d2, d3, d4 = _cmd(u1, u2, u3, u4, R[0], R[1], R[2], R[3], R[5], R[6])
+    w1, w2, w3, w4 = W[12 * B + i], W[13 * B + i], W[14 * B + i], W[15 * B + i]
+    W[_HELD * B + i] = np.minimum(np.maximum(w1 + R[9] * (d1 - w1), R[5]), R[6])
+    W[(_HELD + 1) * B + i] = np.minimum(np.maximum(w2 + R[9] * (d2 - w2), R[5]), R[6])
+    W[(_HELD + 2) * B + i] = np.minimum(np.maximum(w3 + R[9] * (d3 - w3), R[5]), R[6])
+    W[(_HELD + 3) * B + i] = np.minimum(np.maximum(w4 + R[9] * (d4 - w4), R[5]), R[6])
+
+
+@inline
+def _rk4_rotor_lane(W, i, P, R, h):
     B = BLOCK
     s = (
         W[i], W[B + i], W[2 * B + i], W[3 * B + i], W[4 * B + i], W[5 * B + i], W[6 * B + i], W[7 * B + i],
         W[8 * B + i], W[9 * B + i], W[10 * B + i], W[11 * B + i], W[12 * B + i], W[13 * B + i], W[14 * B + i],
         W[15 * B + i],
     )  # fmt: skip
-    c = (W[16 * B + i], W[17 * B + i], W[18 * B + i], W[19 * B + i], W[20 * B + i], W[21 * B + i], W[22 * B + i])
+    c = (W[_HELD * B + i], W[(_HELD + 1) * B + i], W[(_HELD + 2) * B + i], W[(_HELD + 3) * B + i])
     wind = (W[23 * B + i], W[24 * B + i], W[25 * B + i])
     Q = (
         W[26 * B + i], W[27 * B + i], W[28 * B + i], W[29 * B + i], W[30 * B + i], W[31 * B + i], W[32 * B + i],
         W[33 * B + i], W[34 * B + i], W[35 * B + i],
     )  # fmt: skip
-    s = _rk4_rotor(s, closed, c, K, L, P, R, wind, Q, h)
+    s = _rk4_rotor(s, c, P, R, wind, Q, h)
     # Written out: a loop over the 16 entries of the tuple is not unrolled, and a loop left inside
     # would keep the compiler from vectorising the loop over the agents.
     W[i] = s[0]
@@ -487,16 +503,6 @@ def _rk4_rotor_lane(W, i, closed, K, L, P, R, h):
     W[13 * B + i] = s[13]
     W[14 * B + i] = s[14]
     W[15 * B + i] = s[15]
-
-
-@inline
-def _rk4_rotor_block(W, m, closed, K, L, P, R, h):
-    if closed:
-        for i in range(m):
-            _rk4_rotor_lane(W, i, True, K, L, P, R, h)
-    else:
-        for i in range(m):
-            _rk4_rotor_lane(W, i, False, K, L, P, R, h)
 
 
 @inline
@@ -525,6 +531,7 @@ def _advance_rotors(
     speeds,
     wind,
     physics,
+    held,
     actions,
     command,
     live,
@@ -533,6 +540,8 @@ def _advance_rotors(
     rotor,
     dt,
     substeps,
+    control_every,
+    first,
     min_clearance,
     min_z,
     capture,
@@ -540,7 +549,12 @@ def _advance_rotors(
 ):
     """:func:`_advance` for a rotor-level airframe: ``speeds`` (n, 4) rad/s advanced beside
     ``state``; ``wind`` (Bw, Sw, 3) m/s; ``physics`` (n, PHYS_ROWS) each agent's physical
-    parameters; ``rotor`` RotorParams.as_array (the controller's)."""
+    parameters; ``rotor`` RotorParams.as_array (the controller's); ``held`` (n, 4) the rotor
+    speed commands flown, kept between calls. A setpoint is flown by the PD cascade evaluated at
+    every ``control_every``-th physics step of the agent step (counted from its start, this call
+    beginning at its physics step ``first``), its rotor commands held in between (a discrete
+    controller, as the vehicle's firmware runs it); the other modes' rotor commands are held over
+    the call."""
     min_clearance[:] = np.inf
     min_z[:] = np.inf
     n = live.shape[0]
@@ -575,6 +589,8 @@ def _advance_rotors(
             c = _rotor_command(actions, i, mode, scale, offset, state, Rt)
             for j in range(7):
                 W[(16 + j) * B + k] = c[j]
+            for j in range(4):
+                W[(_HELD + j) * B + k] = held[i, j] if closed else c[j]
         _track(Q, 0, W, m, B, low)
         for step in range(substeps):
             ws = step if per_step else 0
@@ -582,7 +598,11 @@ def _advance_rotors(
                 e = live[lo + k] // agents_per_env if per_env else 0
                 for j in range(3):
                     W[(23 + j) * B + k] = wind[e, ws, j]
-            _rk4_rotor_block(W, m, closed, Kt, Lt, Pt, Rt, dt)
+            if closed and (first + step) % control_every == 0:
+                for k in range(m):
+                    _control_lane(W, k, Kt, Lt, Pt, Rt)
+            for k in range(m):
+                _rk4_rotor_lane(W, k, Pt, Rt, dt)
             if step == capture_after:
                 _capture(W, m, B, live, lo, capture)
             _track(Q, step + 1, W, m, B, low)
@@ -593,6 +613,7 @@ def _advance_rotors(
                 state[i, j] = W[j * B + k]
             for j in range(4):
                 speeds[i, j] = W[(12 + j) * B + k]
+                held[i, j] = W[(_HELD + j) * B + k]
             min_clearance[i] = clear[k]
             min_z[i] = low[k]
 
@@ -605,6 +626,7 @@ _advance_rotors_serial_entry, _advance_rotors_threaded_entry = flat_entries(
     "rotors_speeds",
     "rotors_wind",
     "rotors_physics",
+    "rotors_held",
     "actions",
     Command,
     "live",
@@ -613,6 +635,8 @@ _advance_rotors_serial_entry, _advance_rotors_threaded_entry = flat_entries(
     "rotors_params",
     "dt",
     "substeps",
+    "control_every",
+    "first",
     "min_clearance",
     "min_z",
     "capture",
@@ -623,10 +647,25 @@ _advance_rotors_serial_entry, _advance_rotors_threaded_entry = flat_entries(
 
 
 def advance_rotors(
-    state, rotors, actions, command, alive, world, vehicle, dt, substeps, min_clearance=None, min_z=None, capture=None
+    state,
+    rotors,
+    actions,
+    command,
+    alive,
+    world,
+    vehicle,
+    dt,
+    substeps,
+    control_every=1,
+    first=0,
+    min_clearance=None,
+    min_z=None,
+    capture=None,
 ):
     """:func:`advance` for a rotor-level airframe: ``rotors`` a
-    :class:`~formation_env.kernels.records.Rotors` (its ``speeds`` advanced in place)."""
+    :class:`~formation_env.kernels.records.Rotors` (its ``speeds`` and ``held`` advanced in
+    place); a setpoint's cascade evaluated every ``control_every`` physics steps of ``dt``,
+    counted from the agent step's start, this call starting at its physics step ``first``."""
     n = state.shape[0]
     min_clearance = np.empty(n) if min_clearance is None else min_clearance
     min_z = np.empty(n) if min_z is None else min_z
@@ -637,6 +676,7 @@ def advance_rotors(
         rotors.speeds,
         rotors.wind,
         rotors.physics,
+        rotors.held,
         actions,
         *command,
         live,
@@ -645,6 +685,8 @@ def advance_rotors(
         rotors.params,
         dt,
         substeps,
+        control_every,
+        first,
         min_clearance,
         min_z,
         into,

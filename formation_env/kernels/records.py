@@ -87,7 +87,7 @@ Vehicle = namedtuple("Vehicle", "params gains limits")
 """The airframe and its controller: ``params`` QuadParams.as_array (5,), ``gains`` Gains.as_array
 (12,), ``limits`` Limits.as_array (5,)."""
 
-Rotors = namedtuple("Rotors", "params speeds wind physics")
+Rotors = namedtuple("Rotors", "params speeds wind physics held")
 """A rotor-level airframe's part of the step: ``params`` RotorParams.as_array (ROTOR_ROWS,), what
 the controller (the PD cascade's rotor-speed loop, the inverse mixer) assumes; ``physics`` (n,
 PHYS_ROWS) each agent's physical parameters (rows PHYS_*), what the integrator flies;

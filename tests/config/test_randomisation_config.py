@@ -31,7 +31,7 @@ def test_default_is_off_and_fixed_ranges_are_normalised():
         ("cf_paper", {"mas": (1, 1)}, ConfigTypeError, r"unknown randomisation key\(s\) \['mas'\]; valid: \['mass'"),
         ("cf_paper", {"thrust": (0.5, 0.6)}, ConfigError, r"weakest vehicle's thrust-to-weight is 0.767"),
         ("cf_paper", {"inertia": (0.01, 1.0)}, ConfigError, r"inertia=\(0.01, 1.0\).*phi loop diverge"),
-        ("cf_paper", {"motor_tau": (0.01, 1.0)}, ConfigError, r"sim_dt=0.005 s is too long for rotors.motor_tau"),
+        ("cf_paper", {"motor_tau": (0.01, 1.0)}, ConfigError, r"sim_dt=0.01 s is too long for rotors.motor_tau"),
         ("paper_obstacle", {"mass": (0.9, 1.1)}, ConfigError, r"airframe 'paper' has no motors.*airframe='crazyflie'"),
         (
             "cf_paper",

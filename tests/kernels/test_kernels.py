@@ -132,7 +132,7 @@ def test_the_clearance_is_every_obstacle_at_every_substep(scenario):
         physics = physics_rows(core.config.quad.as_array(), rl.params, b * 8)
 
         def advance(state, speeds, steps):
-            rotors = Rotors(rl.params, speeds, np.zeros((1, 1, 3)), physics)
+            rotors = Rotors(rl.params, speeds, np.zeros((1, 1, 3)), physics, np.empty_like(speeds))
             return kernels.advance_rotors(state, rotors, actions, command, alive, world, core._vehicle, dt, steps)
 
     speeds0 = np.full((b * 8, 4), 0.0 if rl is None else rl.hover_speed)

@@ -34,6 +34,12 @@ def test_crazyflie_takes_its_own_parameters_where_the_config_leaves_the_papers()
         "cf_paper", sim_dt=0.0025, quad={"mass": 0.035, "ixx": 1.7e-5, "iyy": 1.7e-5, "izz": 3e-5}
     )
     assert own.sim_dt == 0.0025 and own.quad.mass == 0.035
+    # The cascade keeps its period under a finer physics step, and runs every step of a coarser one.
+    assert (cfg.control_dt, cfg.control_every) == (AF.CRAZYFLIE_CONTROL_DT, 1)
+    assert (own.control_dt, own.control_every) == (AF.CRAZYFLIE_CONTROL_DT, 4)
+    coarse = formation_env.make_config("cf_paper", sim_dt=0.02)
+    assert (coarse.control_dt, coarse.control_every) == (0.02, 1)
+    assert formation_env.make_config("paper_obstacle").control_dt is None
     assert own.gains == AF.crazyflie_gains(own.quad) and own.limits == AF.crazyflie_limits(own.quad)
 
 
@@ -41,7 +47,10 @@ def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
     # Given explicitly, the paper's own step is the Crazyflie's step (it used to become 5 ms).
     assert formation_env.make_config("cf_paper", sim_dt=AF.PAPER_SIM_DT).sim_dt == AF.PAPER_SIM_DT
     # The paper's gains, given, are the paper's (stiff for the Crazyflie's inertia: refused).
-    with pytest.raises(ConfigError, match=r"gains kp_phi=2.2016, kd_phi=0.24768 .* diverge at sim_dt=0.005 s"):
+    with pytest.raises(
+        ConfigError,
+        match=r"gains kp_phi=2.2016, kd_phi=0.24768 .* diverge with the cascade evaluated every control_dt=0.01 s",
+    ):
         formation_env.make_config("cf_paper", gains=Gains())
     # A mapping replaces those fields of the airframe's own, and the rest stay the airframe's.
     heavier = formation_env.make_config("cf_paper", quad={"mass": 0.04}, gains={"kp_x": 2.0})
@@ -56,7 +65,7 @@ def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
 
 
 def test_a_saved_model_does_not_bring_its_physics_step():
-    # The shipped models' JSONs record the paper's 0.02 s; the Crazyflie scenario keeps its 5 ms.
+    # The shipped models' JSONs record the paper's 0.02 s; the Crazyflie scenario keeps its 10 ms.
     model = SHIPPED_MODEL
     assert load_meta(model)["env"]["sim_dt"] == AF.PAPER_SIM_DT
     cfg = config_for(model, "cf_forest_strong_wind")
@@ -72,7 +81,12 @@ def test_a_saved_model_does_not_bring_its_physics_step():
         (dict(action_type="rotor_speed"), "action_type 'rotor_speed' commands rotors"),
         (dict(airframe="crazyflie", wind={"gusts": 1.0}), r"unknown wind key\(s\) \['gusts'\]"),
         (dict(airframe="crazyflie", rotors={"motor_tau": 0.0}), "rotors: rotors.motor_tau must be"),
-        (dict(airframe="crazyflie", sim_dt=0.1), "sim_dt=0.1 s is too long for rotors.speed_loop_tau"),
+        (dict(airframe="crazyflie", sim_dt=0.1), "control_dt=0.1 s is too long for rotors.speed_loop_tau"),
+        (dict(control_dt=0.01), "control_dt=0.01: airframe 'paper' evaluates its cascade at every RK4 stage"),
+        (dict(airframe="crazyflie", control_dt=0.015), r"control_dt \(0.015 s\) must be a whole multiple of sim_dt"),
+        (dict(airframe="crazyflie", sim_dt=0.004), r"control_dt \(0.01 s\) must be a whole multiple of sim_dt \(0.004"),
+        (dict(airframe="crazyflie", control_dt=0.03), r"ctrl_dt \(0.1 s\) must be a whole multiple of control_dt"),
+        (dict(airframe="crazyflie", control_dt=0.0), "control_dt must be"),
     ],
 )
 def test_new_fields_are_validated(kwargs, match):
