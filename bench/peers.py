@@ -416,7 +416,7 @@ def profile(num_envs, row=FULL, steps=30):
     # The wind step at fewer samples per agent step (the same kernel, a coarser grid).
     wargs = (rl._mean, rl._coef, rl._state.copy(), rl._gust.copy(), rl._key.copy(), rl._counter.copy())
     out["wind_ms"] = {}
-    for samples in (k, k // 2, 5, 1):
+    for samples in sorted({k, k // 2, 5, 1}, reverse=True):
         buf = np.zeros((b, samples, 3))
 
         def wind_only():
