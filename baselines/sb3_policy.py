@@ -39,8 +39,9 @@ SPACE_KEYS = (
     "ctrl_dt",
 )
 # Settings a model's JSON may record (older ones do) that it does not bring to an evaluation: the
-# physics step is the scenario's and its airframe's (a Crazyflie flies at 5 ms whatever the model saw).
-NOT_CARRIED = ("sim_dt",)
+# physics step and the cascade's period are the scenario's and its airframe's (a Crazyflie flies at
+# 10 ms whatever the model saw, and the paper's airframe has no control_dt).
+NOT_CARRIED = ("sim_dt", "control_dt")
 
 
 def meta_path(model_path: str) -> str:

@@ -61,3 +61,22 @@ def shipped_settings(shipped_model) -> dict:
 @pytest.fixture(params=MODEL_SCENARIOS)
 def model_scenario(request) -> str:
     return request.param
+
+
+@pytest.fixture(scope="session")
+def assert_cell_reproduces():
+    """A check that a published reference cell (metric -> mean, low, high) is what a re-run gives:
+    to the bit for the scripted baselines; within 1e-6 (relative) for a learned policy, whose
+    float32 network gives its last bits by the CPU's matrix kernels (measured: the shipped policy's
+    `paper_obstacle` RMSE moved by 1.7e-9 relative between the machine that published it and
+    another, every episode's outcome the same)."""
+    import numpy as np
+
+    def check(published: dict, got: dict, learned: bool, where=()) -> None:
+        tol = 1e-6 if learned else 1e-12
+        for m, s in published.items():
+            for k in ("mean", "low", "high"):
+                a, b = s[k], got[m][k]
+                assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=tol, abs=tol), (*where, m, k)
+
+    return check

@@ -5,7 +5,6 @@ section rendered."""
 import json
 import os
 
-import numpy as np
 import pytest
 
 from baselines import reference_scores as refs
@@ -55,14 +54,11 @@ def test_one_cell_by_two_routes():
     "label,pol",
     [("cf_forest_strong_wind", "apf_los"), ("forest, noise 4x", "apf"), ("cf_paper", refs.RANDOMISED_MODEL)],
 )
-def test_published_robustness_cells_reproduce(label, pol):
+def test_published_robustness_cells_reproduce(label, pol, assert_cell_reproduces):
     sec = _published()["robustness"]
     got = refs.compute_cells([pol], {label: sec["cells"][label]}, sec["episodes"])[label][pol]
     assert "error" not in got, got
-    for m, s in sec["results"][label][pol].items():
-        for k in ("mean", "low", "high"):
-            a, b = s[k], got[m][k]
-            assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (m, k)
+    assert_cell_reproduces(sec["results"][label][pol], got, pol.endswith(".zip"), (label,))
 
 
 def test_the_section_renders():

@@ -125,7 +125,7 @@ def test_shipped_model_beats_random_and_meets_its_recorded_scores(shipped_model)
 
 
 @pytest.mark.skipif(not os.path.exists(os.path.join(ROOT, "docs", "reference_scores.json")), reason="no scores yet")
-def test_reference_score_command_reproduces_the_published_numbers():
+def test_reference_score_command_reproduces_the_published_numbers(assert_cell_reproduces):
     with open(os.path.join(ROOT, "docs", "reference_scores.json")) as f:
         ref = json.load(f)
     episodes = ref["episodes"]
@@ -135,7 +135,4 @@ def test_reference_score_command_reproduces_the_published_numbers():
             continue
         got = refs.compute([pol if not pol.endswith(".zip") else os.path.join(ROOT, pol)], [scen], episodes)
         mine = next(iter(got[scen].values()))
-        for m, s in ref["results"][scen][pol].items():
-            for k in ("mean", "low", "high"):
-                a, b = s[k], mine[m][k]
-                assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (scen, pol, m)
+        assert_cell_reproduces(ref["results"][scen][pol], mine, pol.endswith(".zip"), (scen, pol))
