@@ -12,7 +12,7 @@ default ../shared/bench-peers beside the repository); neither is part of ``make 
 Crazyflow: ``bench_crazyflow.py`` on its ``Sim`` (0.4, first_principles, 500 Hz explicit Euler,
 attitude commands through its Mellinger controller), ``--num-envs`` worlds x ``--agents`` drones.
 Ours: the batched core (``throughput.config_stepper``, random actions, resets included) on
-:data:`FULL`: ``cf_forest_strong_wind`` (the Crazyflie at rotor level, its converged 5 ms physics
+:data:`FULL`: ``cf_forest_strong_wind`` (the Crazyflie at rotor level, its converged 10 ms physics
 step, 3 m/s cross wind, Dryden turbulence, gusts) with the realistic sensing
 (``scenarios.sensing.REALISTIC``: noise and drifting bias on every observed entry, one agent step
 of observation latency) and one agent step of action latency, ``--num-envs`` x 3 quadrotors.

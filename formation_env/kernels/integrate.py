@@ -381,7 +381,7 @@ def advance(state, actions, command, alive, world, vehicle, dt, substeps, min_cl
 def _rhs_rotor(s, c, P, R, wind, Q):
     """Derivative of the 16-d rotor state ``(12 state, 4 rotor speeds)`` under the rotor speed
     commands ``c`` (4), held over the physics step: the rotors, the rigid body and the drag with
-        the agent's own physical parameters ``Q`` (rows PHYS_*), the arm of ``R`` (RotorParams) and g of
+    the agent's own physical parameters ``Q`` (rows PHYS_*), the arm of ``R`` (RotorParams) and g of
     ``P`` (QuadParams). With the commands held, the right-hand side is smooth in the state, so RK4
     keeps its fourth order."""
     inv_tau = 1.0 / Q[7]
