@@ -379,11 +379,11 @@ def profile(num_envs, row=FULL, steps=30):
     no_obstacles = World(world.agents_per_env, world.obstacles, np.zeros_like(world.obstacle_mask), world.quad_radius)
     open_loop = Command(ROTOR_SPEED, np.ones(4), np.full(4, rl.hover_speed))
 
-    def integrate(command, actions, w, dt, substeps, wind, control_every=1):
+    def integrate(command, actions, w, dt, substeps, wind):
         state, speeds = state0.copy(), speeds0.copy()
         rotors = Rotors(rl.params, speeds, wind, rl.physics, rl.held.reshape(b * n, 4).copy())
         c0 = time.process_time()
-        kernels.advance_rotors(state, rotors, actions, command, alive, w, core._vehicle, dt, substeps, control_every)
+        kernels.advance_rotors(state, rotors, actions, command, alive, w, core._vehicle, dt, substeps)
         return time.process_time() - c0
 
     def best(fn, reps=7):

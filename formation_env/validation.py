@@ -269,7 +269,8 @@ def check_dynamics(
                     f"(closed-loop pole {complex(lam):.4g}/s, RK4 amplification {amp:.4g} per step > 1); valid: "
                     f"gains whose poles lam satisfy |R(lam sim_dt)| <= 1 (lower the gains or sim_dt)"
                 )
-    hold, hold_name = (sim_dt, "sim_dt") if control_dt is None else (max(sim_dt, control_dt), "control_dt")
+    # A held command turns the quadrotor for a whole period (control_dt, a multiple of sim_dt).
+    hold, hold_name = (sim_dt, "sim_dt") if control_dt is None else (control_dt, "control_dt")
     for name, torque, inert in (("ixx", max_torque_xy, ixx), ("iyy", max_torque_xy, iyy), ("izz", max_torque_z, izz)):
         kick = torque / (2.0 * inert) * hold**2
         if not kick <= MAX_ATTITUDE_KICK:
