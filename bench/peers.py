@@ -273,6 +273,7 @@ def profile(num_envs, row=FULL, steps=30):
     import formation_env.rotorcore as rotorcore
     from formation_env.core import FormationCore
     from formation_env.kernels.records import ROTOR_SPEED, Command, Rotors, World
+    from formation_env.wind import SAMPLE_ROWS
 
     cfg = full_config(OURS[row])
     core = FormationCore(cfg, num_envs)
@@ -413,15 +414,16 @@ def profile(num_envs, row=FULL, steps=30):
         out["integrator_ms"][name.strip()] = t
         print(f"  {name:60s} {t:8.3f}")
 
-    # The wind step at fewer samples per agent step (the same kernel, a coarser grid).
+    # The wind step of an agent step's k physics steps at more and fewer draws of the turbulence
+    # (the same kernel; the step flies cfg.wind_every).
     wargs = (rl._mean, rl._coef, rl._state.copy(), rl._gust.copy(), rl._key.copy(), rl._counter.copy())
     out["wind_ms"] = {}
-    for samples in sorted({k, k // 2, 5, 1}, reverse=True):
-        buf = np.zeros((b, samples, 3))
+    for samples in sorted({k, max(k // 2, 1), 5, 1}, reverse=True):
+        buf, clock = np.zeros((b, k, 3)), np.zeros((b, SAMPLE_ROWS))
 
         def wind_only():
             c0 = time.process_time()
-            rotorcore.wind_step(*wargs, cfg.agent_dt / samples, buf)
+            rotorcore.wind_step(*wargs, h, buf, max(k // samples, 1), clock)
             return time.process_time() - c0
 
         t = 1e3 * best(wind_only)

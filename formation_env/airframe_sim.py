@@ -41,12 +41,15 @@ def fly(
     control_every: int = 1,
 ) -> None:
     """Advance ``state`` (n, 12) and rotor ``speeds`` (n, 4) in place by ``substeps`` RK4 steps of
-    ``dt``, the cascade evaluated at the first and every ``control_every``-th: ``commands`` (n, 7) setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s
-    (``mode=ROTOR_SPEED``); ``wind`` (3,) m/s, held (default: still air); ``physics`` (n,
+    ``dt``, the cascade evaluated at the first and every ``control_every``-th: ``commands`` (n, 7)
+    setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s (``mode=ROTOR_SPEED``); ``wind``
+    (3,) m/s, held, or (substeps, 3), one a physics step (default: still air); ``physics`` (n,
     PHYS_ROWS) the vehicles' own physical parameters (default: ``quad`` and ``rotors``, which the
     controller assumes in any case; see :func:`formation_env.kernels.records.physics_rows`)."""
     n = state.shape[0]
-    w = np.zeros((1, 1, 3)) if wind is None else np.asarray(wind, dtype=np.float64).reshape(1, 1, 3)
+    w = np.zeros((1, 1, 3)) if wind is None else np.ascontiguousarray(wind, dtype=np.float64).reshape(1, -1, 3)
+    if w.shape[1] not in (1, substeps):
+        raise ValueError(f"wind: (3,) or (substeps={substeps}, 3) m/s, got {w.size // 3} rows of 3")
     vehicle = Vehicle(quad.as_array(), gains.as_array(), limits.as_array(quad))
     cmd = np.ascontiguousarray(commands, dtype=np.float64)
     command = Command(mode, np.ones(4), np.zeros(4))

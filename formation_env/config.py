@@ -37,7 +37,7 @@ from formation_env.randomisation import VehicleRandomisation, check_randomisatio
 from formation_env.rewards import RewardWeights
 from formation_env.sensing import SensingNoise
 from formation_env.validation import ConfigError, ConfigTypeError
-from formation_env.wind import WindParams, check_wind
+from formation_env.wind import WindParams, check_wind, sample_every
 from formation_env.world import Bounds
 
 # The start layouts by name: "line" (abreast behind the formation, in the slots' order across the
@@ -135,6 +135,11 @@ class FormationConfig:
     def control_every(self) -> int:
         """Physics steps between evaluations of a rotor-level airframe's cascade (1 on the paper's)."""
         return 1 if self.control_dt is None else int(round(self.control_dt / self.sim_dt))
+
+    @property
+    def wind_every(self) -> int:
+        """Physics steps in the turbulence's sample period (formation_env.wind.sample_every)."""
+        return sample_every(self.wind, self.sim_dt)
 
     @property
     def max_steps(self) -> int:
@@ -381,7 +386,7 @@ def _whole_multiple(name: str, value: float, of_name: str, of: float) -> None:
 def _check_consistency(c: FormationConfig) -> None:
     """The fields together: timing, sizes, the path, the formation, starts, obstacles, the dynamics."""
     n = c.num_agents
-    check_wind(c.wind, c.rotor_level)
+    check_wind(c.wind, c.rotor_level, c.sim_dt)
     if c.action.rotor_level and not c.rotor_level:
         raise ConfigError(
             f"action_type {c.action_type!r} commands rotors, and airframe 'paper' has none; valid: "

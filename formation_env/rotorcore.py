@@ -36,7 +36,7 @@ from formation_env.kernels.records import (
 )
 from formation_env.kernels.wind import wind_step
 from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw, stream_key
-from formation_env.wind import GUST_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
+from formation_env.wind import GUST_ROWS, SAMPLE_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
 
 
 def scaled_wind(wind: WindParams, mean_factor: float, turbulence_factor: float) -> WindParams:
@@ -78,13 +78,15 @@ class RotorLevel:
         self._factors = np.ones((len(VEHICLE_FACTORS) + 1, n))
         self.wind_on = c.wind.enabled
         if self.wind_on:
-            self._coef = np.tile(model_coefficients(c.wind, c.altitude, c.sim_dt), (b, 1))
+            self._wind_dt = c.sim_dt * c.wind_every  # the turbulence's sample period
+            self._coef = np.tile(model_coefficients(c.wind, c.altitude, self._wind_dt), (b, 1))
             self._mean = np.tile(np.array(c.wind.mean, dtype=np.float64), (b, 1))
             self._state = np.zeros((b, STATE_ROWS))
             self._gust = np.zeros((b, GUST_ROWS))
             self._gust[:, 0] = np.inf
             self._key = np.zeros(b, dtype=np.uint64)
             self._counter = np.zeros(b, dtype=np.uint64)
+            self._samples = np.zeros((b, SAMPLE_ROWS))  # the turbulence's clock (kernels.wind)
             self.wind = np.zeros((b, c.substeps, 3))  # this agent step's wind, per physics substep
         else:
             self.wind = np.zeros((1, 1, 3))  # still air for every environment
@@ -103,10 +105,11 @@ class RotorLevel:
             if self._wind_drawn:
                 self.wind_factors[:, e] = self._wind_draw.draw(1, rng, np.empty((len(WIND_FACTORS), 1)))[:, 0]
                 wind = scaled_wind(wind, *self.wind_factors[:, e])
-                self._coef[e] = model_coefficients(wind, c.altitude, c.sim_dt)
+                self._coef[e] = model_coefficients(wind, c.altitude, self._wind_dt)
                 self._mean[e] = wind.mean
             self._state[e] = stationary_start(wind, c.altitude, rng)
             self._gust[e] = (np.inf, 0.0, 0.0)
+            self._samples[e] = 0.0
             self.wind[e] = 0.0
         if self._vehicle_drawn:
             n = self.speeds.shape[1]
@@ -137,7 +140,10 @@ class RotorLevel:
         c = self.config
         count = c.substeps - first if count is None else count
         if self.wind_on and first == 0:
-            wind_step(self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind)
+            wind_step(
+                self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind,
+                c.wind_every, self._samples,
+            )  # fmt: skip
         wind = self.wind
         if wind.shape[1] > 1 and (first or count != c.substeps):  # the samples of these physics steps
             wind = np.ascontiguousarray(wind[:, first : first + count])

@@ -23,12 +23,28 @@ shrink toward zero with ``h``; they are held at their 10 ft values (a choice her
 gives no form in the ground layer), so at the default 1 m ``L_u = L_v = 23.0 m``,
 ``L_w = 3.05 m``, ``sigma_u = 1.96 sigma_w``.
 
-Each form is sampled exactly at the physics step ``h`` (no discretisation error): ``u`` as the
+Each form is sampled exactly every ``h`` s (below; no discretisation error): ``u`` as the
 first-order Gauss-Markov process ``u' = a u' + sigma_u sqrt(1 - a^2) n`` (``a = exp(-V h / L_u)``);
 ``v`` and ``w`` as the state-space realisation ``x' = A x + B n``, ``y = C x`` of the second-order
 form, advanced by ``x <- e^{A h} x + chol(Q) n`` with ``Q = P - e^{A h} P e^{A h}^T`` (``P`` the
 stationary covariance), ``n`` standard normal. The state starts from its stationary distribution
 at every reset.
+
+**The turbulence's own clock.** The forms are sampled so every ``sample_dt`` (default: the longest
+whole number of physics steps within SAMPLE_DT = 0.1 s, ten of the Crazyflie's), counted from the
+reset whatever the agent step, and the turbulence is linear between two samples (drawn ahead: the
+wind is exogenous). At the samples it is the exact process at that period; in between the
+interpolation leaves out the spectrum above the sample rate's Nyquist frequency (5 Hz, 31 rad/s),
+against the forms' corner frequencies ``V / L`` (0.2 rad/s for ``u`` and ``v``, 1.6 rad/s for ``w``
+at 5 m/s): a share of the variance of about ``2 V / (pi L omega_N)`` for ``u`` and
+``3 V / (pi L omega_N)`` for ``v`` and ``w`` (the spectra's tails), under 0.01 for ``u`` and ``v``
+and 0.05 for ``w``. The drag filters the wind with its time constant (2.2 s on the Crazyflie), so the
+flight hardly sees it: a Crazyflie holding its position for 20 s in the strong-wind scenarios'
+turbulence (3 m/s, W20 = 7.7 m/s) ends within 4-7 mm of itself between one realisation drawn every
+10 ms and its every tenth value made linear, while the wind moves it by decimetres
+(tests/equations/test_wind.py; docs/physics.md). Drawing was what a step of the full model spent
+most on after the integrator: ten samples an agent step cost about 10 ms of a 55 ms step of
+8192 x 3 quadrotors, one 1.6 ms (docs/benchmarks.md).
 
 **Frozen field, formation-wide.** The standard's forms are one-dimensional: the turbulence is a
 frozen field that the vehicle flies through along one line, a function of one coordinate (Taylor's
@@ -76,6 +92,8 @@ C_GUST_P, C_GUST_AMP, C_GUST_RATE = (
 C_ROWS = 25
 STATE_ROWS = 5  # u, v (2 states), w (2 states)
 GUST_ROWS = 3  # time since the gust started (s, inf: none), its direction's cos and sin
+SAMPLE_ROWS = 7  # the turbulence's last two draws (earth frame, m/s, 3 + 3), physics steps since the first
+SAMPLE_DT = 0.1  # s, the turbulence's default sample period (at most; see the module docstring)
 
 
 @dataclass(frozen=True)
@@ -87,6 +105,9 @@ class WindParams:
     gust_amplitude: float = 0.0  # m/s, peak of a 1-cosine gust (0: no gusts)
     gust_length: float = 5.0  # m, the gust's rise length d_m
     gust_rate: float = 0.1  # gusts per second
+    # s, the turbulence's sample period, a whole multiple of the physics step (None: the longest
+    # such at most SAMPLE_DT, 0.1 s; the module docstring says why that is enough)
+    sample_dt: float | None = None
 
     def __post_init__(self) -> None:
         m = self.mean
@@ -97,6 +118,8 @@ class WindParams:
         object.__setattr__(self, "gust_amplitude", non_negative("wind.gust_amplitude", self.gust_amplitude, 100.0))
         object.__setattr__(self, "gust_length", positive("wind.gust_length", self.gust_length))
         object.__setattr__(self, "gust_rate", non_negative("wind.gust_rate", self.gust_rate, 1e3))
+        if self.sample_dt is not None:
+            object.__setattr__(self, "sample_dt", positive("wind.sample_dt", self.sample_dt, 10.0))
 
     @property
     def enabled(self) -> bool:
@@ -181,10 +204,26 @@ def _stationary_scales(wind: WindParams, altitude: float) -> tuple[float, float,
     return su, 2.0 * av**1.5, 2.0 * math.sqrt(av), 2.0 * aw**1.5, 2.0 * math.sqrt(aw)
 
 
-def check_wind(wind: WindParams, rotor_airframe: bool) -> None:
-    """Wind needs an airframe with a drag model (the paper's has none)."""
+def sample_every(wind: WindParams, sim_dt: float) -> int:
+    """Physics steps of ``sim_dt`` s in the turbulence's sample period: ``wind.sample_dt``'s (a
+    whole multiple of ``sim_dt``, checked), or the most that fit in SAMPLE_DT (at least one)."""
+    if wind.sample_dt is None:
+        return max(1, math.floor(SAMPLE_DT / sim_dt + 1e-9))
+    ratio = wind.sample_dt / sim_dt
+    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1.0) or round(ratio) < 1:
+        raise ConfigError(
+            f"wind.sample_dt ({wind.sample_dt} s) must be a whole multiple of sim_dt ({sim_dt} s); it is "
+            f"{ratio:.6g} times it; valid: a multiple, or None (the longest multiple at most {SAMPLE_DT} s)"
+        )
+    return int(round(ratio))
+
+
+def check_wind(wind: WindParams, rotor_airframe: bool, sim_dt: float) -> None:
+    """Wind needs an airframe with a drag model (the paper's has none), and a sample period of
+    whole physics steps."""
     if wind.enabled and not rotor_airframe:
         raise ConfigError(
             f"wind {wind} is on, but airframe 'paper' has no drag model for it to act through; "
             "valid: airframe='crazyflie' with wind, or no wind (the default)"
         )
+    sample_every(wind, sim_dt)

@@ -13,8 +13,8 @@ from formation_env import wind as W
 from formation_env.kernels.wind import wind_step
 
 
-def _run(params, altitude, h, envs, steps, seed=0):
-    c = W.model_coefficients(params, altitude, h)
+def _run(params, altitude, h, envs, steps, seed=0, every=1):
+    c = W.model_coefficients(params, altitude, every * h)
     rng = np.random.default_rng(seed)
     state = np.stack([W.stationary_start(params, altitude, rng) for _ in range(envs)])
     gust = np.zeros((envs, W.GUST_ROWS))
@@ -22,7 +22,7 @@ def _run(params, altitude, h, envs, steps, seed=0):
     key = rng.integers(0, 2**63, size=envs).astype(np.uint64)
     counter = np.zeros(envs, dtype=np.uint64)
     out = np.zeros((envs, steps, 3))
-    wind_step(np.array(params.mean, dtype=float), c, state, gust, key, counter, h, out)
+    wind_step(np.array(params.mean, dtype=float), c, state, gust, key, counter, h, out, every)
     return out
 
 
@@ -71,14 +71,16 @@ def test_low_altitude_scale_lengths_and_intensities():
     )
 
 
-def test_dryden_variance_and_autocorrelation_within_statistical_bounds():
+@pytest.mark.parametrize("every", [1, 10])
+def test_dryden_variance_and_autocorrelation_within_statistical_bounds(every):
     """An ensemble of 4000 environments, each started from the stationary distribution: the
     sample variance and the lagged products of each component against R(tau) of the standard.
     The estimator of E[x(0) x(tau)] over N independent environments has a standard deviation of at
-    most sigma^2 sqrt(2 / N); the bound is 5 of them."""
+    most sigma^2 sqrt(2 / N); the bound is 5 of them. Drawn every physics step, and every tenth as
+    the environments do (the lags then fall on draws, the first step between two)."""
     params = W.WindParams(mean=(5.0, 0.0, 0.0), w20=8.0)
     h, envs, steps = 0.01, 4000, 300
-    out = _run(params, 1.0, h, envs, steps)
+    out = _run(params, 1.0, h, envs, steps, every=every)
     lu, lv, lw, su, sv, sw = W.dryden_low_altitude(1.0, params.w20)
     v = params.convection_speed
     turb = out - np.array(params.mean)
@@ -98,10 +100,11 @@ def test_dryden_variance_and_autocorrelation_within_statistical_bounds():
     assert zero == pytest.approx(2 * lw / v, abs=0.15)
 
 
-def test_one_cosine_gust_shape_and_duration():
+@pytest.mark.parametrize("every", [1, 10])
+def test_one_cosine_gust_shape_and_duration(every):
     params = W.WindParams(mean=(2.0, 0.0, 0.0), gust_amplitude=1.5, gust_length=4.0, gust_rate=1e3)
-    h = 0.001
-    out = _run(params, 1.0, h, 1, 6000)[0] - np.array(params.mean)
+    h = 0.001  # with every = 10 the gust starts at a draw of the turbulence, the first step's here
+    out = _run(params, 1.0, h, 1, 6000, every=every)[0] - np.array(params.mean)
     speed = np.linalg.norm(out[:, :2], axis=1)
     duration = 2 * params.gust_length / params.convection_speed  # 4 s
     t = h * np.arange(1, len(speed) + 1)
@@ -202,6 +205,8 @@ def test_the_compiled_draws_are_the_counter_streams_of_the_model():
         (dict(w20=-1.0), "wind.w20"),
         (dict(gust_length=0.0), "wind.gust_length"),
         (dict(gust_rate=-0.5), "wind.gust_rate"),
+        (dict(sample_dt=0.0), "wind.sample_dt"),
+        (dict(sample_dt=float("inf")), "wind.sample_dt"),
     ],
 )
 def test_wind_fields_are_validated(kwargs, match):
@@ -209,3 +214,108 @@ def test_wind_fields_are_validated(kwargs, match):
 
     with pytest.raises(ConfigError, match=match):
         W.WindParams(**kwargs)
+
+
+def _turbulence_at_start(params, c, start):
+    """The turbulence (earth frame, m/s) of the filters' state ``start`` (STATE_ROWS,): the model's
+    outputs u, C_v x_v, C_w x_w, turned from the wind frame."""
+    u = start[0]
+    tv = c[W.C_V + 7] * start[1] + c[W.C_V + 8] * start[2]
+    tw = c[W.C_W + 7] * start[3] + c[W.C_W + 8] * start[4]
+    ex, ey = c[W.C_DIR], c[W.C_DIR + 1]
+    return np.array([ex * u - ey * tv, ey * u + ex * tv, tw])
+
+
+def test_turbulence_on_its_own_clock_is_the_process_at_its_period_and_linear_between():
+    """Drawn every 10 physics steps of 10 ms, in calls that cut the sample intervals anywhere: at
+    every tenth step the bits of the process stepped at 0.1 s, in between the straight line from
+    the last sample (from the stationary start at the first) to the next."""
+    params = W.WindParams(mean=(3.0, -1.0, 0.0), w20=8.0)
+    h, every, envs, ticks = 0.01, 10, 5, 30
+    c = W.model_coefficients(params, 1.0, every * h)
+    rng = np.random.default_rng(4)
+    starts = np.stack([W.stationary_start(params, 1.0, rng) for _ in range(envs)])
+    keys = rng.integers(0, 2**63, size=envs).astype(np.uint64)
+
+    def fresh():
+        gust = np.tile([np.inf, 0.0, 0.0], (envs, 1))
+        return starts.copy(), gust, keys.copy(), np.zeros(envs, np.uint64)
+
+    coarse = np.zeros((envs, ticks, 3))
+    wind_step(np.array(params.mean), c, *fresh(), every * h, coarse)
+    state, gust, key, counter = fresh()
+    samples = np.zeros((envs, W.SAMPLE_ROWS))
+    pieces = []
+    for n in (7, 13, 10, 1, 269):  # 300 physics steps in calls of any length
+        out = np.zeros((envs, n, 3))
+        wind_step(np.array(params.mean), c, state, gust, key, counter, h, out, every, samples)
+        pieces.append(out)
+    fine = np.concatenate(pieces, axis=1)
+    assert np.array_equal(fine[:, every - 1 :: every], coarse)
+    assert np.all(counter == 9 * ticks)
+    t = h * np.arange(1, ticks * every + 1)
+    for e in range(envs):
+        knots = np.vstack([np.array(params.mean) + _turbulence_at_start(params, c, starts[e]), coarse[e]])
+        for k in range(3):
+            line = np.interp(t, every * h * np.arange(ticks + 1), knots[:, k])
+            np.testing.assert_allclose(fine[e, :, k], line, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [8, 9, 10])
+def test_sampling_the_turbulence_every_tenth_step_moves_a_crazyflie_by_millimetres(seed):
+    """The strong-wind scenarios' turbulence (3 m/s mean, W20 = 7.7 m/s), drawn every 10 ms physics
+    step, and the same realisation sampled every 0.1 s and made linear in between (what the
+    environment flies): a Crazyflie holding its position under the two for 20 s stays within 1 cm
+    of itself (the physics step's own criterion, docs/physics.md), while the wind moves it by
+    decimetres. What the line leaves out, the bridge between two samples, is 0.1-0.2 m/s."""
+    from formation_env.airframe_sim import fly
+    from formation_env.airframes import CRAZYFLIE, CRAZYFLIE_QUAD, CRAZYFLIE_SIM_DT
+    from formation_env.control import SETPOINT_DIM
+    from formation_env.dynamics import STATE_DIM
+
+    params = W.WindParams(mean=(0.0, 3.0, 0.0), w20=7.7)
+    h, every, steps = CRAZYFLIE_SIM_DT, 10, 2000
+    c = W.model_coefficients(params, 1.0, h)
+    rng = np.random.default_rng(seed)
+    start = W.stationary_start(params, 1.0, rng)[None]
+    key = rng.integers(0, 2**63, size=1).astype(np.uint64)
+    # The physics steps' wind; its every tenth value is the process at 0.1 s (the filters are
+    # Markov and sampled exactly), so the line through those is the sampled flight's wind.
+    fine = np.zeros((1, steps, 3))
+    wind_step(
+        np.array(params.mean), c, start.copy(), np.array([[np.inf, 0.0, 0.0]]), key, np.zeros(1, np.uint64), h, fine
+    )
+    knots = np.vstack([np.array(params.mean) + _turbulence_at_start(params, c, start[0]), fine[0, every - 1 :: every]])
+    t = h * np.arange(1, steps + 1)
+    sampled = np.stack([np.interp(t, every * h * np.arange(len(knots)), knots[:, k]) for k in range(3)], axis=1)
+    left_out = np.sqrt(np.mean((sampled - fine[0]) ** 2, axis=0))
+    assert np.all((0.05 < left_out) & (left_out < 0.3)), left_out
+    paths = []
+    for wind in (fine[0], sampled):
+        s = np.zeros((1, STATE_DIM))
+        s[0, 2] = 1.0
+        speeds = np.full((1, 4), CRAZYFLIE.hover_speed(CRAZYFLIE_QUAD))
+        sp = np.zeros((1, SETPOINT_DIM))
+        sp[0, :3] = s[0, :3]
+        path = []
+        for i in range(0, steps, every):
+            fly(s, speeds, sp, dt=h, substeps=every, wind=wind[i : i + every])
+            path.append(s[0, :3].copy())
+        paths.append(np.array(path))
+    assert np.abs(paths[0] - paths[0][0]).max() > 0.1  # the wind moves it by decimetres
+    assert np.abs(paths[0] - paths[1]).max() < 0.01
+
+
+def test_the_sample_period_is_whole_physics_steps_and_defaults_to_a_tenth_of_a_second():
+    from formation_env.scenarios import make_config
+    from formation_env.validation import ConfigError
+
+    strong = {"mean": (0.0, 3.0, 0.0), "w20": 7.7}
+    assert make_config("cf_paper", wind=strong).wind_every == 10  # 0.1 s of 10 ms steps
+    fine_step = dict(sim_dt=0.03, control_dt=0.03, ctrl_dt=0.12)
+    assert make_config("cf_paper", wind=strong, **fine_step).wind_every == 3  # the most within 0.1 s
+    assert make_config("cf_paper", wind=strong, sim_dt=0.06, control_dt=0.06, ctrl_dt=0.12).wind_every == 1
+    assert make_config("cf_paper", wind={**strong, "sample_dt": 0.01}).wind_every == 1
+    assert make_config("cf_paper", wind={**strong, "sample_dt": 0.25}).wind_every == 25  # across agent steps
+    with pytest.raises(ConfigError, match=r"wind.sample_dt \(0.015 s\) must be a whole multiple of sim_dt \(0.01 s\)"):
+        make_config("cf_paper", wind={**strong, "sample_dt": 0.015})
