@@ -25,6 +25,7 @@ from formation_env.config import FormationConfig, destination_slots
 from formation_env.dynamics import POS, STATE_DIM, X, Y
 from formation_env.formation import assign_slots
 from formation_env.kernels.inputs import step_inputs_ok
+from formation_env.kernels.layouts import layout_clear
 from formation_env.kernels.records import (
     ACC_MIN_CLEARANCE,
     ACC_ROWS,
@@ -284,14 +285,13 @@ class FormationCore:
                 rng = self.rngs[e] = np.random.default_rng(seed)
             noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
             if callable(c.obstacles):  # every generated layout checked, on the starts it flies from
-                gen = V.check_layout(
-                    c.obstacles(rng),
-                    self.obstacles.shape[1],
-                    self.start[:, :2] + noise[k],
-                    self._destinations,
-                    c.quad_radius,
-                    f"scenario {c.scenario!r} (environment {e}, seed {seed!r})",
-                )
+                gen, starts = c.obstacles(rng), self.start[:, :2] + noise[k]
+                capacity = self.obstacles.shape[1]
+                if not layout_clear(gen, capacity, starts, self._destinations, c.quad_radius, V.MAX_MAGNITUDE):
+                    gen = V.check_layout(  # names what fails (or passes what the one pass rounded off)
+                        gen, capacity, starts, self._destinations, c.quad_radius,
+                        f"scenario {c.scenario!r} (environment {e}, seed {seed!r})",
+                    )  # fmt: skip
                 self.obstacles[e] = 0.0
                 self.obstacles[e, : len(gen)] = gen
                 self.obstacle_mask[e] = False

@@ -326,17 +326,9 @@ def check_layout(
     touching a start position or a destination slot, both (N, 2) (surface closer than
     ``quad_radius``). ``where`` names the scenario, environment and seed for the message.
 
-    A float (M, 3) array that passes is returned as it is, after one pass of the checks over
-    whole arrays; anything else goes through the checks one by one, which name what fails."""
-    if isinstance(obstacles, np.ndarray) and _layout_passes(obstacles, capacity, starts, destinations, quad_radius):
-        return obstacles
-    return check_layout_one_by_one(obstacles, capacity, starts, destinations, quad_radius, where)
-
-
-def check_layout_one_by_one(
-    obstacles: Any, capacity: int, starts: NDArray, destinations: NDArray | None, quad_radius: float, where: str
-) -> NDArray[np.float64]:
-    """:func:`check_layout`'s checks one by one, the first that fails named in the error."""
+    The checks one by one, the first that fails named in the error. A reset first runs them all
+    in one compiled pass (:func:`formation_env.kernels.layouts.layout_clear`) and comes here only
+    for a layout that does not pass it."""
     try:
         obs = real_array("obstacles", obstacles, 3, what="an (M, 3) array of (x, y, radius) rows")
     except ConfigError as e:
@@ -364,25 +356,6 @@ def check_layout_one_by_one(
                 f"least quad_radius={quad_radius:g} m from every start position and destination slot"
             )
     return obs
-
-
-def _layout_passes(
-    obs: NDArray, capacity: int, starts: NDArray, destinations: NDArray | None, quad_radius: float
-) -> bool:
-    """Whether ``obs`` passes every check of :func:`check_layout`, decided as they decide it
-    (the clearance as ``np.linalg.norm`` computes it, the square root of the sum of squares)."""
-    if obs.dtype != np.float64 or obs.ndim != 2 or obs.shape[1] != 3 or len(obs) > capacity:
-        return False
-    if not len(obs):
-        return True
-    if not np.abs(obs).max() <= MAX_MAGNITUDE or not obs[:, 2].min() > 0:  # NaN fails both
-        return False
-    given = [p for p in (starts, destinations) if p is not None]
-    points = given[0] if len(given) == 1 else np.concatenate(given) if given else np.zeros((0, 2))
-    if not len(points):
-        return True
-    d = points[:, None, :] - obs[None, :, :2]
-    return not (np.sqrt(np.add.reduce(d * d, axis=-1)) - obs[None, :, 2]).min() < quad_radius
 
 
 # ------------------------------------------------------------------- seeds

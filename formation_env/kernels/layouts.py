@@ -6,11 +6,16 @@ stream, in Python) and calls :func:`place_cylinders` on each batch. Every test d
 ``np.hypot(dx, dy) < limit`` in the plain loop the generator replaced: numba's ``math.hypot``
 is the C library's ``hypot``, which numpy's ``hypot`` calls too, so the layouts are the same to
 the bit (``tests/scenarios/test_layout_streams.py`` compares them with that loop).
+
+:func:`layout_clear` is the check of every generated layout at a reset
+(:func:`formation_env.validation.check_layout`'s checks in one compiled pass).
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from formation_env.kernels.compiling import inline, kernel
 
@@ -65,3 +70,44 @@ def _place_cylinders(cands, px, py, reach, keep, gap, apart, out, kx, ky, kr, co
 
 
 place_cylinders = kernel(_place_cylinders)
+
+
+def _layout_clear(obs, starts, destinations, quad_radius, max_magnitude):
+    """Whether the layout ``obs`` (M, 3: x, y, r) is finite within ``max_magnitude``, has radii
+    above 0 and keeps every surface at least ``quad_radius`` from the points ``starts`` and
+    ``destinations`` (N, 2 each; none: an empty array), each clearance as
+    ``np.sqrt(dx * dx + dy * dy) - r``, the arithmetic of the checks over whole arrays."""
+    m = obs.shape[0]
+    for j in range(m):
+        x, y, r = obs[j, 0], obs[j, 1], obs[j, 2]
+        if not (abs(x) <= max_magnitude and abs(y) <= max_magnitude and abs(r) <= max_magnitude and r > 0):
+            return False  # NaN fails too
+    for points in (starts, destinations):
+        for i in range(points.shape[0]):
+            for j in range(m):
+                dx, dy = points[i, 0] - obs[j, 0], points[i, 1] - obs[j, 1]
+                if math.sqrt(dx * dx + dy * dy) - obs[j, 2] < quad_radius:
+                    return False
+    return True
+
+
+_layout_clear_kernel = kernel(_layout_clear)
+_NO_POINTS = np.zeros((0, 2))
+
+
+def layout_clear(obs, capacity, starts, destinations, quad_radius, max_magnitude) -> bool:
+    """Whether a generated layout passes every check of
+    :func:`formation_env.validation.check_layout` (an (M, 3) float64 array, ``M <= capacity``,
+    and :func:`_layout_clear`), in one compiled pass; anything that does not goes to those checks,
+    which name what fails."""
+    if not isinstance(obs, np.ndarray) or obs.dtype != np.float64 or obs.ndim != 2 or obs.shape[1] != 3:
+        return False
+    if len(obs) > capacity:
+        return False
+    d = _NO_POINTS if destinations is None else np.ascontiguousarray(destinations, dtype=np.float64)
+    return bool(
+        _layout_clear_kernel(
+            np.ascontiguousarray(obs), np.ascontiguousarray(starts, dtype=np.float64), d, float(quad_radius),
+            float(max_magnitude),
+        )
+    )  # fmt: skip

@@ -4,7 +4,7 @@ random numbers drawn in the same order, the same layouts and the same verdicts, 
 The generators' references below are the straightforward versions (one candidate drawn and
 tested at a time with scalar ``Generator.uniform`` and ``np.hypot``), kept here as they were
 before the generators drew and tested candidates in batches; the layout check's is its own
-one-by-one path (``validation.check_layout_one_by_one``), which names what fails.
+check (``validation.check_layout``, one check after another), which names what fails.
 """
 
 import numpy as np
@@ -13,7 +13,7 @@ import pytest
 import formation_env
 from formation_env import validation as V
 from formation_env.core import FormationCore
-from formation_env.kernels.layouts import place_cylinders
+from formation_env.kernels.layouts import layout_clear, place_cylinders
 from formation_env.scenarios import get_scenario
 from formation_env.scenarios.families import generators
 from formation_env.scenarios.suite import Mixture, ObstacleField, _uniform, _uniform_is_affine
@@ -152,7 +152,7 @@ def _verdict(fn, *args):
         return (type(e), str(e))
 
 
-def test_check_layout_gives_the_plain_checks_verdicts():
+def test_the_compiled_layout_check_gives_the_plain_checks_verdicts():
     cfg = formation_env.make_config("forest")
     gen = cfg.obstacles
     starts0 = cfg.start_positions()[:, :2]
@@ -189,7 +189,9 @@ def test_check_layout_gives_the_plain_checks_verdicts():
     verdicts = set()
     for obs, starts, d in cases:
         args = (obs, 8, starts, d, cfg.quad_radius, "scenario 'forest' (environment 0, seed 1)")
-        want = _verdict(V.check_layout_one_by_one, *args)
-        assert _verdict(V.check_layout, *args) == want
-        verdicts.add(isinstance(want, tuple))
+        refused = isinstance(_verdict(V.check_layout, *args), tuple)
+        # What is not a float64 array goes to the plain checks (which convert what they pass).
+        as_is = isinstance(obs, np.ndarray) and obs.dtype == np.float64
+        assert layout_clear(obs, 8, starts, d, cfg.quad_radius, V.MAX_MAGNITUDE) == (as_is and not refused), obs
+        verdicts.add(refused)
     assert verdicts == {True, False}  # both passes and failures among the cases
