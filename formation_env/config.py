@@ -375,14 +375,6 @@ def _vehicle_fields(c: FormationConfig, put: Callable[[str, Any], None]) -> None
         put("control_dt", V.positive("control_dt", c.control_dt, V.MAX_SIM_DT))
 
 
-def _whole_multiple(name: str, value: float, of_name: str, of: float) -> None:
-    ratio = value / of
-    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
-        raise ConfigError(
-            f"{name} ({value} s) must be a whole multiple of {of_name} ({of} s); it is {ratio:.6g} times it"
-        )
-
-
 def _check_consistency(c: FormationConfig) -> None:
     """The fields together: timing, sizes, the path, the formation, starts, obstacles, the dynamics."""
     n = c.num_agents
@@ -393,10 +385,10 @@ def _check_consistency(c: FormationConfig) -> None:
             f"airframe='crazyflie' with it, or one of {[n for n, a in ACTION_TYPE_OBJECTS.items() if not a.rotor_level]}"
         )
     dt = c.agent_dt
-    _whole_multiple("ctrl_dt", dt, "sim_dt", c.sim_dt)
+    V.whole_multiple("ctrl_dt", dt, "sim_dt", c.sim_dt)
     if c.control_dt is not None:
-        _whole_multiple("control_dt", c.control_dt, "sim_dt", c.sim_dt)
-        _whole_multiple("ctrl_dt", dt, "control_dt", c.control_dt)
+        V.whole_multiple("control_dt", c.control_dt, "sim_dt", c.sim_dt)
+        V.whole_multiple("ctrl_dt", dt, "control_dt", c.control_dt)
     if c.substeps > V.MAX_SUBSTEPS:
         raise ConfigError(
             f"ctrl_dt / sim_dt = {c.substeps} physics steps per agent step; valid: at most {V.MAX_SUBSTEPS}"

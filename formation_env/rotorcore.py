@@ -78,7 +78,8 @@ class RotorLevel:
         self._factors = np.ones((len(VEHICLE_FACTORS) + 1, n))
         self.wind_on = c.wind.enabled
         if self.wind_on:
-            self._wind_dt = c.sim_dt * c.wind_every  # the turbulence's sample period
+            self._wind_every = c.wind_every  # physics steps in the turbulence's sample period
+            self._wind_dt = c.sim_dt * self._wind_every
             self._coef = np.tile(model_coefficients(c.wind, c.altitude, self._wind_dt), (b, 1))
             self._mean = np.tile(np.array(c.wind.mean, dtype=np.float64), (b, 1))
             self._state = np.zeros((b, STATE_ROWS))
@@ -142,7 +143,7 @@ class RotorLevel:
         if self.wind_on and first == 0:
             wind_step(
                 self._mean, self._coef, self._state, self._gust, self._key, self._counter, c.sim_dt, self.wind,
-                c.wind_every, self._samples,
+                self._wind_every, self._samples,
             )  # fmt: skip
         wind = self.wind
         if wind.shape[1] > 1 and (first or count != c.substeps):  # the samples of these physics steps

@@ -120,6 +120,18 @@ def number(
     return f
 
 
+def whole_multiple(name: str, value: float, of_name: str, of: float, valid: str = "") -> int:
+    """How many times ``of`` (s) fits in ``value`` (s), which must be a whole multiple of it, at
+    least one (``valid``: what to say is valid instead, appended to the error)."""
+    ratio = value / of
+    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
+        raise ConfigError(
+            f"{name} ({value} s) must be a whole multiple of {of_name} ({of} s); it is {ratio:.6g} times it"
+            + (f"; valid: {valid}" if valid else "")
+        )
+    return int(round(ratio))
+
+
 def positive(name: str, v: Any, high: float | None = MAX_MAGNITUDE) -> float:
     return number(name, v, 0.0, high, low_open=True)
 

@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from formation_env.validation import ConfigError, ConfigTypeError, non_negative, number, positive
+from formation_env.validation import ConfigError, ConfigTypeError, non_negative, number, positive, whole_multiple
 
 FT = 0.3048  # m
 KNOT = 0.514444  # m/s
@@ -209,13 +209,13 @@ def sample_every(wind: WindParams, sim_dt: float) -> int:
     whole multiple of ``sim_dt``, checked), or the most that fit in SAMPLE_DT (at least one)."""
     if wind.sample_dt is None:
         return max(1, math.floor(SAMPLE_DT / sim_dt + 1e-9))
-    ratio = wind.sample_dt / sim_dt
-    if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1.0) or round(ratio) < 1:
-        raise ConfigError(
-            f"wind.sample_dt ({wind.sample_dt} s) must be a whole multiple of sim_dt ({sim_dt} s); it is "
-            f"{ratio:.6g} times it; valid: a multiple, or None (the longest multiple at most {SAMPLE_DT} s)"
-        )
-    return int(round(ratio))
+    return whole_multiple(
+        "wind.sample_dt",
+        wind.sample_dt,
+        "sim_dt",
+        sim_dt,
+        f"a multiple, or None (the longest multiple at most {SAMPLE_DT} s)",
+    )
 
 
 def check_wind(wind: WindParams, rotor_airframe: bool, sim_dt: float) -> None:
