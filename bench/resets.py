@@ -1,4 +1,5 @@
-"""CPU time of a reset of generated obstacle layouts, per environment reset.
+"""CPU time of a reset, per environment reset: of generated obstacle layouts, and of the full
+Crazyflie model on the paper's flight (no layout drawn).
 
     NUMBA_NUM_THREADS=1 python bench/resets.py              # the five scenarios below, 7 rounds each
     NUMBA_NUM_THREADS=1 python bench/resets.py --profile    # and cProfile's top functions of one round
@@ -8,7 +9,8 @@ compilation untimed), then ``--rounds`` rounds of ``FormationCore.reset(mask=...
 environment (each generator's stream going on), timed with the process's CPU time. Printed: the
 median (min..max) microseconds per environment reset, and the load average (1 min) before and
 after each scenario. ``cf_forest_strong_wind`` also with the realistic sensing of
-``bench/peers.py``'s full model (its draws at a reset included).
+``bench/peers.py``'s full model (its draws at a reset included), and that model's paper flight
+(``cf_paper+wind+sensing``: the strong wind and the same sensing, fixed obstacles).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ SCENARIOS = (
     "forest_dense",
     "cf_forest_strong_wind",
     "cf_forest_strong_wind+sensing",
+    "cf_paper+wind+sensing",
     "train_traps",
     "swarm_64_forest",
 )
@@ -35,6 +38,10 @@ SCENARIOS = (
 def config(name: str):
     from formation_env.scenarios import make_config
 
+    if name == "cf_paper+wind+sensing":
+        import peers  # bench/peers.py, beside this script
+
+        return peers.full_config("cf_paper")
     if name.endswith("+sensing"):
         import throughput  # bench/throughput.py, beside this script
 

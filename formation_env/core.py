@@ -24,8 +24,9 @@ from formation_env.airframes import ROTORS
 from formation_env.config import FormationConfig, destination_slots
 from formation_env.dynamics import POS, STATE_DIM, X, Y
 from formation_env.formation import assign_slots
+from formation_env.kernels import draws
 from formation_env.kernels.inputs import step_inputs_ok
-from formation_env.kernels.layouts import layout_clear
+from formation_env.kernels.layouts import layout_clear, layouts_clear
 from formation_env.kernels.records import (
     ACC_MIN_CLEARANCE,
     ACC_ROWS,
@@ -55,6 +56,7 @@ from formation_env.kernels.records import (
     World,
     nearest_scratch,
 )
+from formation_env.randomisation import generator_pointers, generator_table
 from formation_env.rewards import TERMS, weights_array
 from formation_env.rotorcore import RotorLevel
 from formation_env.sensing import Sensing, hold_action
@@ -148,6 +150,12 @@ class FormationCore:
         d = self.path.duration
         goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
         self.rngs: list[np.random.Generator | None] = [None] * b
+        # Where each generator's state and draw functions are, for the compiled draws of a reset
+        # (kernels.draws); bound again to a copy's own generators.
+        self._generators = generator_table([None] * b)
+        self._no_generator = np.ones(b, dtype=bool)
+        self._noise_low = np.full(2 * n, -float(c.start_noise))
+        self._noise_span = np.full(2 * n, float(c.start_noise) - -float(c.start_noise))  # as rng.uniform's
         self._goal_time = np.full(b, np.inf)
         self._last_err = np.full((b, n), np.nan)
         self._obs = np.zeros((b, n, self.layout.dim), dtype=np.float32)  # the last observation handed out
@@ -232,6 +240,7 @@ class FormationCore:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._bind_records()
+        self._generators = generator_table(self.rngs)  # the copy's generators are its own, elsewhere in memory
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
@@ -277,27 +286,22 @@ class FormationCore:
             return self._obs if in_place else self._obs.copy()
         c = self.config
         n = self.num_agents
-        noise = np.empty((len(idx), n, 2))
-        for k, e in enumerate(idx):  # each environment draws from its own generator
-            seed = None if seeds is None else seeds[k]
-            rng = self.rngs[e]
-            if seed is not None or rng is None:
-                rng = self.rngs[e] = np.random.default_rng(seed)
-            noise[k] = rng.uniform(-c.start_noise, c.start_noise, size=(n, 2))
-            if callable(c.obstacles):  # every generated layout checked, on the starts it flies from
-                gen, starts = c.obstacles(rng), self.start[:, :2] + noise[k]
-                capacity = self.obstacles.shape[1]
-                if not layout_clear(gen, capacity, starts, self._destinations, c.quad_radius, V.MAX_MAGNITUDE):
-                    gen = V.check_layout(  # names what fails (or passes what the one pass rounded off)
-                        gen, capacity, starts, self._destinations, c.quad_radius,
-                        f"scenario {c.scenario!r} (environment {e}, seed {seed!r})",
-                    )  # fmt: skip
-                self.obstacles[e] = 0.0
-                self.obstacles[e, : len(gen)] = gen
-                self.obstacle_mask[e] = False
-                self.obstacle_mask[e, : len(gen)] = True
-            if self.rotor_level is not None:
-                self.rotor_level.reset_env(int(e), rng)
+        if seeds is not None or self._no_generator[idx].any():  # a new generator where seeded, or the first time
+            for k, e in enumerate(idx):
+                if (seeds is not None and seeds[k] is not None) or self.rngs[e] is None:
+                    rng = self.rngs[e] = np.random.default_rng(None if seeds is None else seeds[k])
+                    self._generators[:, e] = generator_pointers(rng)
+            self._no_generator[idx] = False
+        # Each environment draws from its own generator, in this order: the start perturbation,
+        # the layout, the rotor-level airframe's draws, then the sensing's (each part for the whole
+        # batch at once in compiled code, the same bits as the generator's own methods).
+        flat_noise = np.empty((len(idx), 2 * n))
+        draws.uniforms(self._generators, idx, self._noise_low, self._noise_span, flat_noise)
+        noise = flat_noise.reshape(len(idx), n, 2)
+        if callable(c.obstacles):
+            self._draw_layouts(idx, noise, seeds)
+        if self.rotor_level is not None:
+            self.rotor_level.reset_envs(idx, self._generators)
         start = np.zeros((len(idx), n, STATE_DIM))
         start[:, :, POS] = self.start
         start[:, :, X : Y + 1] += noise
@@ -316,13 +320,47 @@ class FormationCore:
         # Sense the reset environments only; the others keep the observation of their last step.
         obs, err = self._sense(idx, self.alive[idx])
         if self._sensing is not None:  # draws after the rest of the reset: the starts are unchanged
-            self._sensing.reset(obs, idx, self.rngs)
+            self._sensing.reset(obs, idx, self._generators)
         self.action.observed(obs, self._action_cache, idx, c)
         self._last_err[idx] = err
         full = self._obs if in_place else self._obs.copy()
         full[idx] = obs
         self._obs = full
         return full
+
+    def _draw_layouts(self, idx: NDArray[np.int64], noise: NDArray, seeds: Sequence[int | None] | None) -> None:
+        """Environments ``idx`` draw their obstacle layouts from their generators (all at once in
+        compiled code where the generator can, ``draw_many``); every layout is checked on the
+        starts it flies from (the start perturbation ``noise`` (len(idx), N, 2))."""
+        c = self.config
+        capacity = self.obstacles.shape[1]
+        draw_layout: Any = c.obstacles  # a callable layout generator (the config's check)
+        starts = self.start[None, :, :2] + noise
+        many = getattr(draw_layout, "draw_many", None)
+        drawn = many(self._generators, idx) if many is not None else None
+        ok = None
+        if drawn is not None:
+            layouts, counts = drawn
+            ok = layouts_clear(layouts, counts, capacity, starts, self._destinations, c.quad_radius, V.MAX_MAGNITUDE)
+            if ok.all():  # the usual case: every layout in place at once (each within the capacity)
+                w = min(layouts.shape[1], capacity)
+                self.obstacles[idx] = 0.0
+                self.obstacles[idx, :w] = layouts[:, :w]
+                self.obstacle_mask[idx] = np.arange(capacity) < counts[:, None]
+                return
+        for k, e in enumerate(idx):
+            gen = draw_layout(self.rngs[e]) if drawn is None else drawn[0][k, : drawn[1][k]]
+            if ok is None or not ok[k]:
+                if not layout_clear(gen, capacity, starts[k], self._destinations, c.quad_radius, V.MAX_MAGNITUDE):
+                    seed = None if seeds is None else seeds[k]
+                    gen = V.check_layout(  # names what fails (or passes what the one pass rounded off)
+                        gen, capacity, starts[k], self._destinations, c.quad_radius,
+                        f"scenario {c.scenario!r} (environment {e}, seed {seed!r})",
+                    )  # fmt: skip
+            self.obstacles[e] = 0.0
+            self.obstacles[e, : len(gen)] = gen
+            self.obstacle_mask[e] = False
+            self.obstacle_mask[e, : len(gen)] = True
 
     def _match_slots(self, env: int, state: NDArray, step: int, live: NDArray | None) -> None:
         """Match env ``env``'s quadrotors at ``state`` (N, 12), those ``live`` (default all), to

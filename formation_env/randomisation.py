@@ -34,6 +34,7 @@ drag and no wind): a range that is not ``(1, 1)`` with ``airframe="paper"`` is r
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 from dataclasses import dataclass
 from typing import Any
@@ -90,33 +91,39 @@ class VehicleRandomisation:
         return dataclasses.asdict(self)
 
 
-def stream_key(rng: np.random.Generator) -> np.uint64:
-    """A 64-bit key for a compiled counter-based stream, drawn from ``rng``: the bits of
-    ``rng.integers(0, 2**64, dtype=np.uint64)``. On numpy's PCG64 (every environment's generator)
-    a draw over the whole range is one raw 64-bit output, taken directly at an eighth of the
-    cost (a reset draws two per environment); another bit generator draws through ``integers``."""
-    if type(rng.bit_generator) is np.random.PCG64:
-        return np.uint64(rng.bit_generator.random_raw())
-    return rng.integers(0, 2**64, dtype=np.uint64)
+def generator_pointers(rng: np.random.Generator) -> tuple[int, int, int, int]:
+    """The address of ``rng``'s bit generator state and of its ``next_uint64``, ``next_double``
+    and ``next_uint32`` functions (numpy's ctypes interface), by which
+    :mod:`formation_env.kernels.draws` draws from it in compiled code; valid while ``rng`` lives."""
+    iface = rng.bit_generator.ctypes
+    address = ctypes.c_void_p
+    return (
+        int(iface.state_address),
+        int(ctypes.cast(iface.next_uint64, address).value or 0),
+        int(ctypes.cast(iface.next_double, address).value or 0),
+        int(ctypes.cast(iface.next_uint32, address).value or 0),
+    )
+
+
+def generator_table(rngs: list[np.random.Generator | None]) -> np.ndarray:
+    """(4, len(rngs)) uint64: :func:`generator_pointers` of each generator (zeros for ``None``), the
+    table :mod:`formation_env.kernels.draws` takes."""
+    table = np.zeros((4, len(rngs)), dtype=np.uint64)
+    for e, rng in enumerate(rngs):
+        if rng is not None:
+            table[:, e] = generator_pointers(rng)
+    return table
 
 
 class FactorDraw:
-    """Draws of the ranges ``names`` of ``ranges`` (see :meth:`draw`), set up once per core."""
+    """The ranges ``names`` of ``ranges``, set up once per core for their draws
+    (:meth:`formation_env.rotorcore.RotorLevel.reset_envs`): each range's ``low`` and ``span``
+    (``high - low``), and which are ``drawn`` (not a single point)."""
 
     def __init__(self, ranges: VehicleRandomisation, names: tuple[str, ...]):
         lo_hi = np.array([getattr(ranges, name) for name in names], dtype=np.float64).reshape(len(names), 2)
         self.low, self.span = lo_hi[:, 0].copy(), lo_hi[:, 1] - lo_hi[:, 0]
         self.drawn = np.flatnonzero(lo_hi[:, 0] < lo_hi[:, 1])
-
-    def draw(self, count: int, rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
-        """Factors into ``out`` (len(names), count): for each range in turn, ``count`` uniform draws
-        within it from ``rng`` (``low + (high - low) u``, as ``rng.uniform(low, high, count)``
-        draws them), or the range's single point without a draw."""
-        out[:] = self.low[:, None]
-        if len(self.drawn):
-            d = self.drawn
-            out[d] = self.low[d, None] + self.span[d, None] * rng.random((len(d), count))
-        return out
 
 
 def check_randomisation(

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from formation_env import kernels
 from formation_env.airframes import ROTORS
+from formation_env.kernels import draws
 from formation_env.kernels.records import (
     PHYS_DRAG_XY,
     PHYS_DRAG_Z,
@@ -35,8 +36,16 @@ from formation_env.kernels.records import (
     physics_rows,
 )
 from formation_env.kernels.wind import wind_step
-from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw, stream_key
-from formation_env.wind import GUST_ROWS, SAMPLE_ROWS, STATE_ROWS, WindParams, model_coefficients, stationary_start
+from formation_env.randomisation import VEHICLE_FACTORS, WIND_FACTORS, FactorDraw
+from formation_env.wind import (
+    GUST_ROWS,
+    SAMPLE_ROWS,
+    STATE_ROWS,
+    WindParams,
+    model_coefficients,
+    stationary_scales,
+    stationary_states,
+)
 
 
 def scaled_wind(wind: WindParams, mean_factor: float, turbulence_factor: float) -> WindParams:
@@ -75,7 +84,6 @@ class RotorLevel:
         # Which factor scales each physical row (the last: none), for an environment's rows at once.
         self._nominal_rows = physics_rows(self._quad, self.params, 1)[0]
         self._factor_of_row = np.array([0, 1, 1, 1, 3, 3, 5, 2, 4, 4])
-        self._factors = np.ones((len(VEHICLE_FACTORS) + 1, n))
         self.wind_on = c.wind.enabled
         if self.wind_on:
             self._wind_every = c.wind_every  # physics steps in the turbulence's sample period
@@ -88,37 +96,64 @@ class RotorLevel:
             self._key = np.zeros(b, dtype=np.uint64)
             self._counter = np.zeros(b, dtype=np.uint64)
             self._samples = np.zeros((b, SAMPLE_ROWS))  # the turbulence's clock (kernels.wind)
+            self._stationary_scales = stationary_scales(c.wind, c.altitude)
             self.wind = np.zeros((b, c.substeps, 3))  # this agent step's wind, per physics substep
         else:
             self.wind = np.zeros((1, 1, 3))  # still air for every environment
 
-    def reset_env(self, e: int, rng: np.random.Generator) -> None:
-        """Environment ``e`` starts an episode: its wind drawn from its generator ``rng`` (a key for
-        the compiled draws, with randomisation its level, the turbulence's stationary start, no
-        gust), with randomisation its quadrotors' factors; its rotors at the nominal hover speed.
+    def reset_envs(self, idx: NDArray[np.int64], generators: NDArray[np.uint64]) -> None:
+        """Environments ``idx`` start an episode: each draws from its own generator (``generators``,
+        the table of :mod:`formation_env.kernels.draws`), in this order, its wind (a key for the
+        compiled draws, with randomisation its level, the turbulence's stationary start; no gust)
+        and with randomisation its quadrotors' factors; their rotors at the nominal hover speed.
         Nothing is drawn for what is not randomised."""
         c = self.config
-        self.speeds[e] = self.hover_speed
+        self.speeds[idx] = self.hover_speed
         if self.wind_on:
-            self._key[e] = stream_key(rng)
-            self._counter[e] = 0
-            wind = c.wind
+            draws.raw(generators, idx, self._key)
+            self._counter[idx] = 0
             if self._wind_drawn:
-                self.wind_factors[:, e] = self._wind_draw.draw(1, rng, np.empty((len(WIND_FACTORS), 1)))[:, 0]
-                wind = scaled_wind(wind, *self.wind_factors[:, e])
-                self._coef[e] = model_coefficients(wind, c.altitude, self._wind_dt)
-                self._mean[e] = wind.mean
-            self._state[e] = stationary_start(wind, c.altitude, rng)
-            self._gust[e] = (np.inf, 0.0, 0.0)
-            self._samples[e] = 0.0
-            self.wind[e] = 0.0
+                factors = self._draw_factors(self._wind_draw, idx, 1, generators)[:, :, 0]
+                self.wind_factors[:, idx] = factors
+                scales = np.empty((len(idx), STATE_ROWS))
+                for k, e in enumerate(idx):  # the coefficients of each environment's level
+                    wind = scaled_wind(c.wind, *factors[:, k])
+                    self._coef[e] = model_coefficients(wind, c.altitude, self._wind_dt)
+                    self._mean[e] = wind.mean
+                    scales[k] = stationary_scales(wind, c.altitude)
+            else:
+                scales = self._stationary_scales
+            normals = np.empty((len(idx), STATE_ROWS))
+            draws.normals(generators, idx, normals)
+            self._state[idx] = stationary_states(scales, normals)
+            self._gust[idx] = (np.inf, 0.0, 0.0)
+            self._samples[idx] = 0.0
+            self.wind[idx] = 0.0
         if self._vehicle_drawn:
-            n = self.speeds.shape[1]
-            f = self._factors
-            self._vehicle_draw.draw(n, rng, f[:-1])
-            self.vehicle_factors[:, e] = f[:-1]
+            b, n = self.speeds.shape[:2]
+            factors = self._draw_factors(self._vehicle_draw, idx, n, generators)  # (factors, E, N)
+            self.vehicle_factors[:, idx] = factors
             # nominal times factor, row by row (physics_rows' values, in one product)
-            self.physics[e * n : (e + 1) * n] = self._nominal_rows * f[self._factor_of_row].T
+            with_none = np.concatenate([factors, np.ones((1, len(idx), n))])
+            rows = self.physics.reshape(b, n, -1)
+            rows[idx] = self._nominal_rows * with_none[self._factor_of_row].transpose(1, 2, 0)
+
+    @staticmethod
+    def _draw_factors(factor_draw: FactorDraw, idx: NDArray[np.int64], count: int, generators) -> NDArray:
+        """(len(names), E, count): the factors of ``factor_draw`` for environments ``idx``, ``count``
+        each: from each environment's generator, for each range in turn, ``count`` uniform draws
+        within it (``low + (high - low) u``, as ``rng.uniform(low, high, count)`` draws them), or
+        the range's single point without a draw."""
+        d = factor_draw.drawn
+        out = np.empty((len(factor_draw.low), len(idx), count))
+        out[:] = factor_draw.low[:, None, None]
+        if len(d):
+            u = np.empty((len(idx), len(d) * count))
+            draws.uniforms(
+                generators, idx, np.repeat(factor_draw.low[d], count), np.repeat(factor_draw.span[d], count), u
+            )
+            out[d] = u.reshape(len(idx), len(d), count).transpose(1, 0, 2)
+        return out
 
     def advance(
         self,

@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formation_env import validation as V
+from formation_env.kernels import draws
 from formation_env.kernels.perturb import GAMMA, MIX1, MIX2, UNIT, ZIG_F, ZIG_K, ZIG_R, ZIG_W, perturb
 from formation_env.kernels.records import ROTOR_SPEED, THRUST_TORQUE, Command
 from formation_env.observations import (
@@ -68,7 +69,6 @@ from formation_env.observations import (
     VELOCITY,
     ObservationLayout,
 )
-from formation_env.randomisation import stream_key
 
 # The noisy quantities, in this order everywhere (units: m, m/s, rad, rad/s, m, m, m/s, m, m).
 QUANTITIES = (
@@ -281,19 +281,23 @@ class Sensing:
         self._tick = 0  # agent steps taken by the batch: the rings' position
 
     # ----------------------------------------------------------------- reset
-    def reset(self, obs: NDArray[np.float32], idx: NDArray[np.int64], rngs: list) -> None:
+    def reset(self, obs: NDArray[np.float32], idx: NDArray[np.int64], generators: NDArray[np.uint64]) -> None:
         """New episodes in environments ``idx``: their levels, stream keys and biases from their
-        generators ``rngs[e]`` (drawn after everything else the reset draws), their first
-        observations ``obs`` (len(idx), N, D) perturbed in place and the rings filled."""
+        generators (``generators``, the table of :mod:`formation_env.kernels.draws`; drawn after
+        everything else the reset draws), their first observations ``obs`` (len(idx), N, D)
+        perturbed in place and the rings filled."""
         nz = self.noise
         n = self.num_agents
         if nz.noisy:
             lo, hi = nz.level_range
-            randomised = nz.randomised  # once: the property builds its arrays at every call
-            for e in idx:
-                rng = rngs[e]
-                self.scale[e] = rng.uniform(lo, hi, size=len(QUANTITIES)) if randomised else lo
-                self.rng[e] = stream_key(rng)
+            if nz.randomised:  # each quantity's level factor, as rng.uniform(lo, hi, Q) draws it
+                q = len(QUANTITIES)
+                levels = np.empty((len(idx), q))
+                draws.uniforms(generators, idx, np.full(q, float(lo)), np.full(q, float(hi) - float(lo)), levels)
+                self.scale[idx] = levels
+            else:
+                self.scale[idx] = lo
+            draws.raw(generators, idx, self.rng)
             self.white[idx] = self.scale[idx] * nz.white
             self.bias_sd[idx] = self.scale[idx] * nz.bias
             flat = obs.reshape(len(idx) * n, -1)

@@ -182,14 +182,22 @@ def model_coefficients(wind: WindParams, altitude: float, h: float) -> NDArray[n
 
 def stationary_start(wind: WindParams, altitude: float, rng: np.random.Generator) -> NDArray[np.float64]:
     """A draw (STATE_ROWS,) of the turbulence filters' state from their stationary distribution."""
-    su, d1, d2, d3, d4 = _stationary_scales(wind, altitude)
-    n = rng.standard_normal(STATE_ROWS)
-    out = np.empty(STATE_ROWS)
-    out[0] = su * n[0]
-    out[1] = n[1] / d1
-    out[2] = n[2] / d2
-    out[3] = n[3] / d3
-    out[4] = n[4] / d4
+    return stationary_states(stationary_scales(wind, altitude), rng.standard_normal((1, STATE_ROWS)))[0]
+
+
+def stationary_scales(wind: WindParams, altitude: float) -> NDArray[np.float64]:
+    """(STATE_ROWS,): ``sigma_u`` and the divisors of :func:`stationary_states`, for ``wind``."""
+    return np.array(_stationary_scales(wind, altitude))
+
+
+def stationary_states(scales: NDArray[np.float64], normals: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The filters' states (E, STATE_ROWS) from standard normal deviates ``normals`` (E, STATE_ROWS):
+    the u filter's ``sigma_u n``, the v and w filters' ``n / divisor`` (``scales`` (STATE_ROWS,) or
+    (E, STATE_ROWS) from :func:`stationary_scales`)."""
+    scales = np.broadcast_to(scales, normals.shape)
+    out = np.empty_like(normals)
+    out[:, 0] = scales[:, 0] * normals[:, 0]
+    out[:, 1:] = normals[:, 1:] / scales[:, 1:]
     return out
 
 

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from formation_env.kernels.compiling import inline, kernel
+from formation_env.kernels.draws import bounded, next_double
 
 
 @inline
@@ -70,6 +71,31 @@ def _place_cylinders(cands, px, py, reach, keep, gap, apart, out, kx, ky, kr, co
 
 
 place_cylinders = kernel(_place_cylinders)
+_place_cylinders = inline(_place_cylinders)
+
+
+def _fields(gens, envs, count_low, count_span, low, span, tries, px, py, reach, keep, gap, apart, cands, kx, ky, kr, out, counts):  # fmt: skip
+    """Obstacle fields for environments ``envs``, each drawn from its own generator (``gens``, the
+    table of :mod:`formation_env.kernels.draws`) as
+    :meth:`formation_env.scenarios.suite.ObstacleField.__call__` draws it: a count
+    ``count_low + integers(0, count_span + 1)``, then candidates ``low + span u`` (x, y, r), in
+    batches of as many as are still missing, until that many are kept or ``tries`` drawn. Field
+    ``k`` goes to ``out[k, :counts[k]]``; ``cands``, ``kx``, ``ky``, ``kr`` are scratch."""
+    for k in range(envs.shape[0]):
+        e = envs[k]
+        n = count_low + bounded(gens, e, count_span)
+        kept = drawn = 0
+        while kept < n and drawn < tries:
+            batch = min(n - kept, tries - drawn)
+            for j in range(batch):
+                for i in range(3):
+                    cands[j, i] = low[i] + span[i] * next_double(gens, e)
+            drawn += batch
+            kept = _place_cylinders(cands[:batch], px, py, reach, keep, gap, apart, out[k], kx, ky, kr, kept)
+        counts[k] = kept
+
+
+fields = kernel(_fields)
 
 
 def _layout_clear(obs, starts, destinations, quad_radius, max_magnitude):
@@ -93,6 +119,31 @@ def _layout_clear(obs, starts, destinations, quad_radius, max_magnitude):
 
 _layout_clear_kernel = kernel(_layout_clear)
 _NO_POINTS = np.zeros((0, 2))
+_layout_clear_inline = inline(_layout_clear)
+
+
+def _layouts_clear(layouts, counts, capacity, starts, destinations, quad_radius, max_magnitude, ok):
+    """``ok[k]``: whether layout ``layouts[k, :counts[k]]`` (E, M, 3) fits ``capacity`` and passes
+    :func:`_layout_clear` on the starts ``starts[k]`` (E, N, 2)."""
+    for k in range(layouts.shape[0]):
+        ok[k] = counts[k] <= capacity and _layout_clear_inline(
+            layouts[k, : counts[k]], starts[k], destinations, quad_radius, max_magnitude
+        )
+
+
+_layouts_clear_kernel = kernel(_layouts_clear)
+
+
+def layouts_clear(layouts, counts, capacity, starts, destinations, quad_radius, max_magnitude) -> np.ndarray:
+    """(E,) bool: :func:`layout_clear` of each generated layout ``layouts[k, :counts[k]]`` (an
+    (E, M, 3) float64 array) on its starts ``starts[k]`` (E, N, 2), in one call."""
+    ok = np.zeros(len(counts), dtype=np.bool_)
+    d = _NO_POINTS if destinations is None else np.ascontiguousarray(destinations, dtype=np.float64)
+    _layouts_clear_kernel(
+        np.ascontiguousarray(layouts, dtype=np.float64), np.ascontiguousarray(counts, dtype=np.int64), int(capacity),
+        np.ascontiguousarray(starts, dtype=np.float64), d, float(quad_radius), float(max_magnitude), ok,
+    )  # fmt: skip
+    return ok
 
 
 def layout_clear(obs, capacity, starts, destinations, quad_radius, max_magnitude) -> bool:

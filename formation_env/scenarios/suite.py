@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation_env.config import FormationConfig
-from formation_env.kernels.layouts import place_cylinders
+from formation_env.kernels.layouts import fields, place_cylinders
 from formation_env.scenarios.paper import PAPER_OBSTACLES
 
 # Evaluation episodes use seeds EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...; training seeds lie below,
@@ -72,11 +72,10 @@ class ObstacleField:
         (:func:`formation_env.kernels.layouts.place_cylinders`) decides as ``np.hypot(dx, dy) <
         limit`` there, for the clear points and cylinders within reach only."""
         n = int(rng.integers(self.count[0], self.count[1] + 1))
-        low, high, px, py, reach = self._constants
+        low, high, px, py, reach, apart = self._constants
         keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
         out = np.empty((n, 3))  # in the order kept
         kx, ky, kr = np.empty(n), np.empty(n), np.empty(n)  # the same, ascending in x
-        apart = (abs(low[2]) + abs(high[2]) + abs(gap)) * (1.0 + 1e-6) + 1e-9 if tries else 0.0
         kept = drawn = 0
         while kept < n and drawn < tries:
             k = min(n - kept, tries - drawn)
@@ -85,10 +84,32 @@ class ObstacleField:
             kept = place_cylinders(c, px, py, reach, keep, gap, apart, out, kx, ky, kr, kept)
         return out[:kept]
 
+    def draw_many(self, generators: np.ndarray, envs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`__call__` for environments ``envs`` at once, in compiled code, each from its own
+        generator (``generators``, the table of :mod:`formation_env.kernels.draws`): the same
+        layouts to the bit. Returns the fields (len(envs), max_count, 3, zeros past each field's
+        count) and the counts; None where this numpy's uniform draws are not the affine map that
+        the compiled draws reproduce (:func:`_uniform_is_affine`): then draw them one by one."""
+        if not _uniform_is_affine() or not 0 <= self.count[1] - self.count[0] < 2**32 - 1:
+            return None
+        low, high, px, py, reach, apart = self._constants
+        m = self.max_count
+        out, counts = np.zeros((len(envs), m, 3)), np.zeros(len(envs), dtype=np.int64)
+        keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
+        lows = np.array([self.region[0], self.region[2], self.radius[0]], dtype=np.float64)
+        spans = np.array([self.region[1], self.region[3], self.radius[1]], dtype=np.float64) - lows  # as high - low
+        fields(
+            generators, np.ascontiguousarray(envs, dtype=np.int64), int(self.count[0]),
+            int(self.count[1] - self.count[0]), lows, spans, tries, px, py, reach, keep, gap, apart,
+            np.empty((m, 3)), np.empty(m), np.empty(m), np.empty(m), out, counts,
+        )  # fmt: skip
+        return out, counts
+
     @cached_property
-    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:
         """Lows and highs of the draws (x, y, r repeated for ``tries`` candidates), the clear
-        points' x and y in order of x, and the reach in x beyond which none can be in the way."""
+        points' x and y in order of x, the reach in x beyond which none can be in the way, and the
+        distance in x beyond which no two cylinders can touch."""
         x0, x1, y0, y1 = (float(v) for v in self.region)
         r0, r1 = (float(v) for v in self.radius)
         t = max(int(self.tries), 0)
@@ -97,7 +118,8 @@ class ObstacleField:
         pts = np.asarray(self.clear_points, dtype=np.float64).reshape(-1, 2)
         pts = pts[np.argsort(pts[:, 0], kind="stable")]
         reach = (abs(r0) + abs(r1) + abs(float(self.keep_clear))) * (1.0 + 1e-6) + 1e-9
-        return low, high, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), reach
+        apart = (abs(r0) + abs(r1) + abs(float(self.gap))) * (1.0 + 1e-6) + 1e-9 if t else 0.0
+        return low, high, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), reach, apart
 
 
 def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ import formation_env
 from formation_env import validation as V
 from formation_env.core import FormationCore
 from formation_env.kernels.layouts import layout_clear, place_cylinders
+from formation_env.randomisation import generator_table
 from formation_env.scenarios import get_scenario
 from formation_env.scenarios.families import generators
 from formation_env.scenarios.suite import Mixture, ObstacleField, _uniform, _uniform_is_affine
@@ -77,6 +78,27 @@ def test_obstacle_field_draws_the_plain_loops_numbers_and_layouts(name):
         assert _same_stream(a, b), s
         lengths.add(len(got))
     assert len(lengths) > 1 or name == "none"
+
+
+@pytest.mark.parametrize("name", list(_fields()))
+def test_obstacle_fields_drawn_together_are_the_fields_drawn_one_by_one(name):
+    """``ObstacleField.draw_many`` (compiled, every environment's generator at once) against the
+    generator called on each: the same layouts and the same streams after, for a batch that
+    starts with a buffered 32-bit half in some of the generators."""
+    f = _fields()[name]
+    seeds = range(100) if name.startswith("swarm") else range(600)
+    ours, ref = [np.random.default_rng(s) for s in seeds], [np.random.default_rng(s) for s in seeds]
+    for k in range(0, len(seeds), 3):
+        ours[k].integers(7)
+        ref[k].integers(7)
+    envs = np.arange(len(seeds))[::-1].copy()  # in another order than the table's
+    layouts, counts = f.draw_many(generator_table(ours), envs)
+    assert layouts.shape == (len(seeds), f.max_count, 3)
+    for k, e in enumerate(envs):
+        want = f(ref[e])
+        assert counts[k] == len(want) and layouts[k, : counts[k]].tobytes() == want.tobytes(), e
+        assert not layouts[k, counts[k] :].any()
+    assert all(_same_stream(a, b) for a, b in zip(ours, ref))
 
 
 @pytest.mark.parametrize("name", ["train_mix", "train_traps", "train_woods", "forests", "families_mix"])

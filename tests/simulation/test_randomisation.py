@@ -15,7 +15,7 @@ import formation_env
 from formation_env.airframe_sim import fly
 from formation_env.core import FormationCore
 from formation_env.kernels.records import PHYS_DRAG_Z, PHYS_MASS, ROTOR_SPEED
-from formation_env.randomisation import VEHICLE_FACTORS, stream_key
+from formation_env.randomisation import VEHICLE_FACTORS
 from formation_env.scenarios.airframes import RANDOMISED
 
 SCENARIO = "cf_forest_randomised"
@@ -244,15 +244,3 @@ def test_threaded_batch_equals_single_environments():
         single.step(a[:1])
     np.testing.assert_array_equal(batch.state[171], single.state[0])
     assert batch.randomisation(171) == single.randomisation(0)
-
-
-def test_stream_keys_are_the_generators_full_range_integers():
-    """A reset's stream keys (wind, sensing) are the bits ``integers`` draws over 64 bits, from the
-    same place in each generator's stream, on PCG64 and on another bit generator."""
-    for make in (np.random.default_rng, lambda s: np.random.Generator(np.random.MT19937(s))):
-        for seed in range(20):
-            a, b = make(seed), make(seed)
-            for _ in range(3):
-                key = stream_key(a)
-                assert key.dtype == np.uint64 and key == b.integers(0, 2**64, dtype=np.uint64)
-            assert a.random() == b.random()

@@ -20,6 +20,7 @@ from formation_env.core import FormationCore
 from formation_env.guidance import residual_guidance
 from formation_env.kernels.perturb import ZIG_R, normals_kernel
 from formation_env.observations import ObservationLayout
+from formation_env.randomisation import generator_table
 from formation_env.scenarios import make_config
 from formation_env.scenarios.airframes import STRONG_WIND
 from formation_env.sensing import (
@@ -58,7 +59,7 @@ def _run(noise, b, n, steps, dt=0.1, seed=0):
     true = _true_obs(b, n)
     out = []
     o = true.copy()
-    s.reset(o, np.arange(b), rngs)
+    s.reset(o, np.arange(b), generator_table(rngs))
     out.append(o)
     for _ in range(steps - 1):
         o = true.copy()
@@ -185,7 +186,7 @@ def test_kernel_matches_the_numpy_reference(noise):
     rngs = [np.random.default_rng(e) for e in range(b)]
     true = _true_obs(b, n)
     o = true.copy()
-    s.reset(o, np.arange(b), rngs)
+    s.reset(o, np.arange(b), generator_table(rngs))
     low, high = LAYOUT.limits
     sensed = np.ones((b, n), dtype=bool)
     sensed[1, 2] = False
