@@ -151,9 +151,10 @@ class FormationCore:
         goal_step = int(np.ceil((d - 1e-9) / self.dt)) if np.isfinite(d) else np.iinfo(np.int64).max
         self.rngs: list[np.random.Generator | None] = [None] * b
         # Where each generator's state and draw functions are, for the compiled draws of a reset
-        # (kernels.draws); bound again to a copy's own generators.
+        # (kernels.draws), and the generators the table points to (which it keeps alive); bound
+        # again to a copy's own generators.
         self._generators = generator_table([None] * b)
-        self._no_generator = np.ones(b, dtype=bool)
+        self._bound: list[np.random.Generator | None] = [None] * b
         self._noise_low = np.full(2 * n, -float(c.start_noise))
         self._noise_span = np.full(2 * n, float(c.start_noise) - -float(c.start_noise))  # as rng.uniform's
         self._goal_time = np.full(b, np.inf)
@@ -240,7 +241,8 @@ class FormationCore:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._bind_records()
-        self._generators = generator_table(self.rngs)  # the copy's generators are its own, elsewhere in memory
+        self._bound = list(self.rngs)  # the copy's generators are its own, elsewhere in memory
+        self._generators = generator_table(self._bound)
 
     # ------------------------------------------------------------------ leader
     def time(self) -> NDArray[np.float64]:
@@ -286,12 +288,18 @@ class FormationCore:
             return self._obs if in_place else self._obs.copy()
         c = self.config
         n = self.num_agents
-        if seeds is not None or self._no_generator[idx].any():  # a new generator where seeded, or the first time
-            for k, e in enumerate(idx):
-                if (seeds is not None and seeds[k] is not None) or self.rngs[e] is None:
-                    rng = self.rngs[e] = np.random.default_rng(None if seeds is None else seeds[k])
-                    self._generators[:, e] = generator_pointers(rng)
-            self._no_generator[idx] = False
+        envs = idx.tolist()
+        if seeds is not None:  # a new generator where seeded
+            for k, e in enumerate(envs):
+                if seeds[k] is not None:
+                    self.rngs[e] = np.random.default_rng(seeds[k])
+        rngs, bound = self.rngs, self._bound
+        for e in [e for e in envs if rngs[e] is None or rngs[e] is not bound[e]]:  # new, or set from outside
+            rng = rngs[e]
+            if rng is None:  # the first reset unseeded: fresh entropy
+                rng = rngs[e] = np.random.default_rng()
+            bound[e] = rng
+            self._generators[:, e] = generator_pointers(rng)
         # Each environment draws from its own generator, in this order: the start perturbation,
         # the layout, the rotor-level airframe's draws, then the sensing's (each part for the whole
         # batch at once in compiled code, the same bits as the generator's own methods).
@@ -306,8 +314,8 @@ class FormationCore:
         start[:, :, POS] = self.start
         start[:, :, X : Y + 1] += noise
         if c.slot_assignment == "hungarian":  # each env's quadrotors matched to the slots from where they start
-            for k, e in enumerate(idx):
-                self._match_slots(int(e), start[k], 0, None)
+            for k, e in enumerate(envs):
+                self._match_slots(e, start[k], 0, None)
         self.state[idx] = start
         if self._held_setpoint is not None:  # the hold (a setpoint at the quadrotor) from the start
             self._held_setpoint.reshape(b, n, 7)[idx, :, :3] = start[:, :, POS]

@@ -137,3 +137,18 @@ def test_bounded_integers_are_numpys_own(bit_generator):
         draws.uniforms(table, envs, np.zeros(1), np.ones(1), u)
         np.testing.assert_array_equal(u[:, 0], [r.random() for r in ref])
     assert [r.integers(0, 5) for r in ours] == [r.integers(0, 5) for r in ref]
+
+
+def test_a_generator_set_from_outside_is_the_one_drawn_from():
+    """``core.rngs[e]`` replaced between resets: the next reset draws from the new generator (and
+    the one it replaced may be gone)."""
+    cfg = make_config("cf_forest_strong_wind", sensing=REALISTIC)
+    core, twin = FormationCore(cfg, 2), FormationCore(cfg, 2)
+    core.reset(seeds=[1, 2])
+    twin.reset(seeds=[1, 5])
+    core.rngs[1] = np.random.default_rng(5)
+    twin.reset(mask=np.array([False, True]), seeds=[5])  # twin: the core's own path to that generator
+    core.reset(mask=np.array([False, True]))
+    np.testing.assert_array_equal(core.state[1], twin.state[1])
+    np.testing.assert_array_equal(core.obstacles[1], twin.obstacles[1])
+    assert core.rngs[1].bit_generator.state == twin.rngs[1].bit_generator.state
