@@ -25,9 +25,9 @@ from numba.np.random import _constants as zig
 
 from formation_env.kernels.compiling import inline, kernel
 
-# The rows of the (4, B) uint64 table of generator pointers each kernel takes.
+# The rows of the (4, B) uint64 table of generator pointers each kernel takes
+# (formation_env.randomisation.generator_table).
 STATE, NEXT_UINT64, NEXT_DOUBLE, NEXT_UINT32 = 0, 1, 2, 3
-TABLE_ROWS = 4
 
 KI = np.ascontiguousarray(zig.ki_double, dtype=np.uint64)
 WI = np.ascontiguousarray(zig.wi_double, dtype=np.float64)

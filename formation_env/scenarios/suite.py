@@ -96,11 +96,9 @@ class ObstacleField:
         m = self.max_count
         out, counts = np.zeros((len(envs), m, 3)), np.zeros(len(envs), dtype=np.int64)
         keep, gap, tries = float(self.keep_clear), float(self.gap), int(self.tries)
-        lows = np.array([self.region[0], self.region[2], self.radius[0]], dtype=np.float64)
-        spans = np.array([self.region[1], self.region[3], self.radius[1]], dtype=np.float64) - lows  # as high - low
-        fields(
+        fields(  # one candidate's bounds (x, y, r): the tiled bounds' first three, as __call__'s high - low
             generators, np.ascontiguousarray(envs, dtype=np.int64), int(self.count[0]),
-            int(self.count[1] - self.count[0]), lows, spans, tries, px, py, reach, keep, gap, apart,
+            int(self.count[1] - self.count[0]), low[:3], high[:3] - low[:3], tries, px, py, reach, keep, gap, apart,
             np.empty((m, 3)), np.empty(m), np.empty(m), np.empty(m), out, counts,
         )  # fmt: skip
         return out, counts
