@@ -574,6 +574,7 @@ def _advance_rotors(
         lo = blk * B
         m = min(B, n - lo)
         W = np.empty(_ROWS_ROTOR * B)
+        env_of = np.empty(B, dtype=np.int64)
         Q = np.empty(2 * (substeps + 1) * B)  # each agent's x, y at the start and after each substep
         D0 = np.empty(m_obs)
         clear = np.full(B, np.inf)
@@ -592,12 +593,15 @@ def _advance_rotors(
             for j in range(4):
                 W[(_HELD + j) * B + k] = held[i, j] if closed else c[j]
         _track(Q, 0, W, m, B, low)
+        for k in range(m):  # each agent's environment, its row of the wind (a division, once)
+            env_of[k] = live[lo + k] // agents_per_env if per_env else 0
         for step in range(substeps):
             ws = step if per_step else 0
             for k in range(m):
-                e = live[lo + k] // agents_per_env if per_env else 0
-                for j in range(3):
-                    W[(23 + j) * B + k] = wind[e, ws, j]
+                e = env_of[k]
+                W[23 * B + k] = wind[e, ws, 0]
+                W[24 * B + k] = wind[e, ws, 1]
+                W[25 * B + k] = wind[e, ws, 2]
             if closed and (first + step) % control_every == 0:
                 for k in range(m):
                     _control_lane(W, k, Kt, Lt, Pt, Rt)
