@@ -327,7 +327,7 @@ def profile(num_envs, row=FULL, steps=30):
             if r.done.any():
                 env_resets += int(r.done.sum())
                 c0, w0 = time.process_time(), time.perf_counter()
-                core.reset(mask=r.done)
+                core.reset(mask=r.done, in_place=True)
                 reset_cpu += time.process_time() - c0
                 reset_wall += time.perf_counter() - w0
     finally:

@@ -108,7 +108,7 @@ def core_stepper(num_envs, num_agents, sensing=None):
         t = 0.0
         if r.done.any():
             t0 = time.perf_counter()
-            core.reset(mask=r.done)
+            core.reset(mask=r.done, in_place=True)
             t = time.perf_counter() - t0
         return num_envs, active, t
 
@@ -199,7 +199,7 @@ def swarm_stepper(num_envs, num_agents, cells=None):
         t = 0.0
         if r.done.any():
             t0 = time.perf_counter()
-            core.reset(mask=r.done)
+            core.reset(mask=r.done, in_place=True)
             t = time.perf_counter() - t0
         return num_envs, active, t
 
@@ -317,7 +317,7 @@ def config_stepper(cfg, num_envs):
         t = 0.0
         if r.done.any():
             t0 = time.perf_counter()
-            core.reset(mask=r.done)
+            core.reset(mask=r.done, in_place=True)  # as the VecEnvs reset: no copy of the batch's observations
             t = time.perf_counter() - t0
         return num_envs, active, t
 
@@ -456,7 +456,7 @@ def sensing_step_cost(batches=(1, 1024, 4096), rounds=40):
                 r = core.step(a)
                 best[k] = min(best[k], time.perf_counter() - t0)
                 if r.done.any():
-                    core.reset(mask=r.done)
+                    core.reset(mask=r.done, in_place=True)
         for k in SENSING_KINDS:
             extra = (best[k] - best["core"]) / (3 * b) * 1e9
             rows.append({"kind": k, "num_envs": b, "step_ms": 1e3 * best[k], "extra_ns_per_agent_step": extra})
