@@ -40,7 +40,7 @@ def fly(
     physics: NDArray | None = None,
     control_every: int = 1,
 ) -> None:
-    """Advance ``state`` (n, 12) and rotor ``speeds`` (n, 4) in place by ``substeps`` RK4 steps of
+    """Advance ``state`` (n, 12) and rotor ``speeds`` (n, 4) in place by ``substeps`` RK3 steps of
     ``dt``, the cascade evaluated at the first and every ``control_every``-th: ``commands`` (n, 7)
     setpoints (``mode=SETPOINT``) or (n, 4) rotor speeds in rad/s (``mode=ROTOR_SPEED``); ``wind``
     (3,) m/s, held, or (substeps, 3), one a physics step (default: still air); ``physics`` (n,

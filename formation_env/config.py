@@ -84,7 +84,7 @@ class FormationConfig:
     # The vehicle's fields below, quad, gains, limits, sim_dt and control_dt, left at None take the
     # airframe's own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.01 s);
     # a mapping replaces those fields of the airframe's own; a value given is flown as given.
-    sim_dt: float = None  # type: ignore[assignment]  # s, RK4 step of the physics
+    sim_dt: float = None  # type: ignore[assignment]  # s, physics step (RK4; RK3 on a rotor-level airframe)
     # s, the period of a rotor-level airframe's discrete PD cascade (its rotor commands held in
     # between; the Crazyflie's 0.01 s); None on the paper's airframe, whose cascade is continuous
     # (evaluated at every RK4 stage)
@@ -475,7 +475,8 @@ def _check_consistency(c: FormationConfig) -> None:
 
 def _check_randomised_vehicle(c: FormationConfig) -> None:
     """Every vehicle of the randomisation ranges can hover, its PD loops (nominal gains on the
-    drawn inertia and thrust) are stable under RK4 at sim_dt, and every wind level is valid."""
+    drawn inertia and thrust) are stable as the discrete cascade flies them, and every wind level is
+    valid."""
     dr, r, q = c.randomisation, c.rotors, c.quad
     ratio = 4 * r.thrust(r.speed_max) * dr.thrust[0] / (q.mass * dr.mass[1] * q.g)
     if ratio <= 1.0:

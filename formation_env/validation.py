@@ -210,6 +210,15 @@ def rk4_amplification(z: complex) -> float:
     return abs(1 + z + z * z / 2 + z**3 / 6 + z**4 / 24)
 
 
+def rk3_amplification(z: complex) -> float:
+    """|R(z)| of Kutta's third-order method (the rotor-level airframes' integrator),
+    R(z) = 1 + z + z^2/2 + z^3/6: one step of y' = lam y multiplies y by R(lam dt). Its
+    stability region meets the negative real axis at -2.5127."""
+    if not abs(z) < 1e3:  # far outside the stability region; z^3 could overflow
+        return math.inf
+    return abs(1 + z + z * z / 2 + z**3 / 6)
+
+
 def pd_poles(kp: float, kd: float, scale: float) -> tuple[complex, complex]:
     """Roots of ``s^2 + scale kd s + scale kp``: the closed-loop poles of a PD loop on a double
     integrator of gain ``scale`` (1/inertia, or g for the position loops)."""
@@ -304,9 +313,9 @@ def check_dynamics(
 def check_rotor_step(
     motor_tau: float, speed_loop_tau: float, drag_over_mass: float, sim_dt: float, control_dt: float
 ) -> None:
-    """Raise ConfigError if RK4 at ``sim_dt`` amplifies a rotor-level airframe's fastest real
-    poles, the motor's ``-1/motor_tau`` and the drag's ``-drag/mass`` (stable while
-    ``sim_dt / tau <= 2.785``, the real-axis bound of RK4's stability region), or if the
+    """Raise ConfigError if the rotor loop's RK3 at ``sim_dt`` amplifies a rotor-level airframe's
+    fastest real poles, the motor's ``-1/motor_tau`` and the drag's ``-drag/mass`` (stable while
+    ``sim_dt / tau <= 2.51``, the real-axis bound of RK3's stability region), or if the
     cascade's rotor-speed loop, evaluated every ``control_dt`` and held in between, grows: one
     period multiplies a rotor's error by ``1 - (motor_tau_nominal / speed_loop_tau)
     (1 - exp(-control_dt / motor_tau))``, which must stay within [-1, 1]. ``motor_tau`` is the
@@ -314,11 +323,11 @@ def check_rotor_step(
     loop's gain is the nominal ``motor_tau / speed_loop_tau``)."""
     drag_tau = 1.0 / drag_over_mass if drag_over_mass > 0 else math.inf
     for name, tau in (("rotors.motor_tau", motor_tau), ("quad.mass / rotors.drag", drag_tau)):
-        amp = rk4_amplification(complex(-sim_dt / tau))
+        amp = rk3_amplification(complex(-sim_dt / tau))
         if not amp <= 1.0 + 1e-12:
             raise ConfigError(
-                f"sim_dt={sim_dt:g} s is too long for {name}={tau:g} s: RK4 amplifies the rotor's pole "
-                f"-1/{tau:g} by {amp:.4g} per step; valid: sim_dt <= 2.78 {name}"
+                f"sim_dt={sim_dt:g} s is too long for {name}={tau:g} s: the rotor loop's RK3 amplifies the "
+                f"rotor's pole -1/{tau:g} by {amp:.4g} per step; valid: sim_dt <= 2.51 {name}"
             )
     factor = 1.0 - (motor_tau / speed_loop_tau) * (1.0 - math.exp(-control_dt / motor_tau))
     if not abs(factor) <= 1.0 + 1e-12:

@@ -1,6 +1,7 @@
 """The compiled step, in named parts (numba, batch-first over ``n = B N`` agents):
 
 * :mod:`~formation_env.kernels.integrate` - RK4 over eqs. 1-6 with the PD cascade (eqs. 7-16);
+  Kutta's RK3 for rotor-level airframes;
 * :mod:`~formation_env.kernels.sense` - the observation vectors and the neighbour scan;
 * :mod:`~formation_env.kernels.contacts` - collision, crash and bounds tests;
 * :mod:`~formation_env.kernels.assess` - the pass after the physics (per environment, or per

@@ -1,6 +1,6 @@
 """Integrate: classical RK4 over eqs. 1-6, the PD cascade (eqs. 7-16) at every stage for the
-setpoint modes on the paper's airframe (a discrete cascade on a rotor-level one, below),
-vectorised over agents.
+setpoint modes on the paper's airframe (Kutta's RK3 and a discrete cascade on a rotor-level one,
+below), vectorised over agents.
 
 The physics is not written here: :func:`formation_env.dynamics.accelerations` (eqs. 1-6) and
 :func:`formation_env.control.pd_law` (eqs. 7-16) are compiled from their own source and inlined
@@ -23,13 +23,15 @@ The command modes (:mod:`formation_env.kernels.records`), from the actions ``a``
 Rotor-level airframes (:mod:`formation_env.airframes`) go through :func:`advance_rotors`, a
 separate compiled loop (the paper's loop above is left as it was, so its code and bits are
 unchanged): the state grows by the four rotor speeds, the command becomes rotor speed commands
-(through the inverse mixer for ``u1..u4``), and RK4 integrates first-order motor dynamics, the
+(through the inverse mixer for ``u1..u4``), and Kutta's third-order method (three stages where
+RK4 takes four: a quarter of the rotor loop's work, and converged at the Crazyflie's step, see
+docs/physics.md) integrates first-order motor dynamics, the
 mixer, eqs. 1-6 (the same :func:`formation_env.dynamics.accelerations`) and the linear body drag
 against the environment's wind under rotor commands held over the physics step. A setpoint is
 flown by a discrete cascade: the PD cascade, the inverse mixer and the rotor-speed loop evaluated
 at the start of every control period (``control_every`` physics steps) and their rotor commands
 held until the next, as a flight controller runs; with the commands held, the right-hand side
-RK4 sees is smooth, and the step converges at fourth order. The controller reads the nominal
+the integrator sees is smooth, and the step converges at third order. The controller reads the nominal
 airframe; the motors, the mixer, eqs. 1-6 and the drag read each agent's own physical
 parameters (``Rotors.physics``, the nominal ones or the episode's draws of
 :mod:`formation_env.randomisation`).
@@ -382,8 +384,8 @@ def _rhs_rotor(s, c, P, R, wind, Q):
     """Derivative of the 16-d rotor state ``(12 state, 4 rotor speeds)`` under the rotor speed
     commands ``c`` (4), held over the physics step: the rotors, the rigid body and the drag with
     the agent's own physical parameters ``Q`` (rows PHYS_*), the arm of ``R`` (RotorParams) and g of
-    ``P`` (QuadParams). With the commands held, the right-hand side is smooth in the state, so RK4
-    keeps its fourth order."""
+    ``P`` (QuadParams). With the commands held, the right-hand side is smooth in the state, so the
+    third-order step keeps its order."""
     inv_tau = 1.0 / Q[7]
     u1, u2, u3, u4 = _mix(s[12], s[13], s[14], s[15], R[0], Q[4], Q[5], Q[6])
     a = _acc(s[6], s[7], s[8], s[9], s[10], s[11], u1, u2, u3, u4, Q[0], Q[1], Q[2], Q[3], P[4])
@@ -411,34 +413,51 @@ def _axpy16(s, k, h):
 
 
 @inline
-def _comb16(s, k1, k2, k3, k4, w):
+def _lin16(s, k1, k2, a, b):
+    """``s + a k1 + b k2``, entry by entry."""
     return (
-        s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-        s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-        s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-        s[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-        s[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-        s[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
-        s[9] + w * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9]),
-        s[10] + w * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10]),
-        s[11] + w * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11]),
-        s[12] + w * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12]),
-        s[13] + w * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13]),
-        s[14] + w * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14]),
-        s[15] + w * (k1[15] + 2.0 * k2[15] + 2.0 * k3[15] + k4[15]),
+        s[0] + (a * k1[0] + b * k2[0]), s[1] + (a * k1[1] + b * k2[1]), s[2] + (a * k1[2] + b * k2[2]),
+        s[3] + (a * k1[3] + b * k2[3]), s[4] + (a * k1[4] + b * k2[4]), s[5] + (a * k1[5] + b * k2[5]),
+        s[6] + (a * k1[6] + b * k2[6]), s[7] + (a * k1[7] + b * k2[7]), s[8] + (a * k1[8] + b * k2[8]),
+        s[9] + (a * k1[9] + b * k2[9]), s[10] + (a * k1[10] + b * k2[10]), s[11] + (a * k1[11] + b * k2[11]),
+        s[12] + (a * k1[12] + b * k2[12]), s[13] + (a * k1[13] + b * k2[13]), s[14] + (a * k1[14] + b * k2[14]),
+        s[15] + (a * k1[15] + b * k2[15]),
+    )  # fmt: skip
+
+
+@inline
+def _comb16(s, k1, k2, k3, w):
+    """Kutta's third-order weights: ``s + w (k1 + 4 k2 + k3)``."""
+    return (
+        s[0] + w * (k1[0] + 4.0 * k2[0] + k3[0]),
+        s[1] + w * (k1[1] + 4.0 * k2[1] + k3[1]),
+        s[2] + w * (k1[2] + 4.0 * k2[2] + k3[2]),
+        s[3] + w * (k1[3] + 4.0 * k2[3] + k3[3]),
+        s[4] + w * (k1[4] + 4.0 * k2[4] + k3[4]),
+        s[5] + w * (k1[5] + 4.0 * k2[5] + k3[5]),
+        s[6] + w * (k1[6] + 4.0 * k2[6] + k3[6]),
+        s[7] + w * (k1[7] + 4.0 * k2[7] + k3[7]),
+        s[8] + w * (k1[8] + 4.0 * k2[8] + k3[8]),
+        s[9] + w * (k1[9] + 4.0 * k2[9] + k3[9]),
+        s[10] + w * (k1[10] + 4.0 * k2[10] + k3[10]),
+        s[11] + w * (k1[11] + 4.0 * k2[11] + k3[11]),
+        s[12] + w * (k1[12] + 4.0 * k2[12] + k3[12]),
+        s[13] + w * (k1[13] + 4.0 * k2[13] + k3[13]),
+        s[14] + w * (k1[14] + 4.0 * k2[14] + k3[14]),
+        s[15] + w * (k1[15] + 4.0 * k2[15] + k3[15]),
     )
 
 
 @inline
-def _rk4_rotor(s, c, P, R, wind, Q, h):
+def _rk3_rotor(s, c, P, R, wind, Q, h):
+    """One step of Kutta's third-order method (Butcher tableau: c = (0, 1/2, 1), a21 = 1/2,
+    a31 = -1, a32 = 2, b = (1, 4, 1) / 6; Hairer, Norsett and Wanner, Solving ODEs I, II.1): three
+    evaluations of the right-hand side where RK4 takes four, converged at the Crazyflie's step
+    (docs/physics.md, "Physics step of the Crazyflie")."""
     k1 = _rhs_rotor(s, c, P, R, wind, Q)
     k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), c, P, R, wind, Q)
-    k3 = _rhs_rotor(_axpy16(s, k2, 0.5 * h), c, P, R, wind, Q)
-    k4 = _rhs_rotor(_axpy16(s, k3, h), c, P, R, wind, Q)
-    return _comb16(s, k1, k2, k3, k4, h / 6.0)
+    k3 = _rhs_rotor(_lin16(s, k1, k2, -h, 2.0 * h), c, P, R, wind, Q)
+    return _comb16(s, k1, k2, k3, h / 6.0)
 
 
 # Work array rows of the rotor loop: the 16 state variables, the 7 command entries, the 3 wind
@@ -471,7 +490,7 @@ def _control_lane(W, i, K, L, P, R):
 
 
 @inline
-def _rk4_rotor_lane(W, i, P, R, h):
+def _rk3_rotor_lane(W, i, P, R, h):
     B = BLOCK
     s = (
         W[i], W[B + i], W[2 * B + i], W[3 * B + i], W[4 * B + i], W[5 * B + i], W[6 * B + i], W[7 * B + i],
@@ -484,7 +503,7 @@ def _rk4_rotor_lane(W, i, P, R, h):
         W[26 * B + i], W[27 * B + i], W[28 * B + i], W[29 * B + i], W[30 * B + i], W[31 * B + i], W[32 * B + i],
         W[33 * B + i], W[34 * B + i], W[35 * B + i],
     )  # fmt: skip
-    s = _rk4_rotor(s, c, P, R, wind, Q, h)
+    s = _rk3_rotor(s, c, P, R, wind, Q, h)
     # Written out: a loop over the 16 entries of the tuple is not unrolled, and a loop left inside
     # would keep the compiler from vectorising the loop over the agents.
     W[i] = s[0]
@@ -592,21 +611,18 @@ def _advance_rotors(
                 W[(16 + j) * B + k] = c[j]
             for j in range(4):
                 W[(_HELD + j) * B + k] = held[i, j] if closed else c[j]
+            env_of[k] = i // agents_per_env if per_env else 0  # its row of the wind (a division, once)
         _track(Q, 0, W, m, B, low)
-        for k in range(m):  # each agent's environment, its row of the wind (a division, once)
-            env_of[k] = live[lo + k] // agents_per_env if per_env else 0
         for step in range(substeps):
             ws = step if per_step else 0
             for k in range(m):
-                e = env_of[k]
-                W[23 * B + k] = wind[e, ws, 0]
-                W[24 * B + k] = wind[e, ws, 1]
-                W[25 * B + k] = wind[e, ws, 2]
+                for j in range(3):
+                    W[(23 + j) * B + k] = wind[env_of[k], ws, j]
             if closed and (first + step) % control_every == 0:
                 for k in range(m):
                     _control_lane(W, k, Kt, Lt, Pt, Rt)
             for k in range(m):
-                _rk4_rotor_lane(W, k, Pt, Rt, dt)
+                _rk3_rotor_lane(W, k, Pt, Rt, dt)
             if step == capture_after:
                 _capture(W, m, B, live, lo, capture)
             _track(Q, step + 1, W, m, B, low)

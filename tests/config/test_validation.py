@@ -21,7 +21,7 @@ from formation_env import (
 )
 from formation_env.core import FormationCore
 from formation_env.sb3 import make_vec_env
-from formation_env.validation import MAX_EPISODE_STEPS, check_dynamics, rk4_amplification
+from formation_env.validation import MAX_EPISODE_STEPS, check_dynamics, rk3_amplification, rk4_amplification
 from formation_env.vector import FormationGymEnv, FormationVectorEnv
 
 
@@ -150,6 +150,8 @@ def test_gains_and_parameters_that_break_the_physics_step_are_refused(kw, match)
 def test_the_dynamics_criterion_is_rk4_stability():
     assert rk4_amplification(-2.785) == pytest.approx(1.0, abs=2e-3)  # RK4's real stability limit
     assert rk4_amplification(2.8j) < 1.0 < rk4_amplification(2.9j)
+    assert rk3_amplification(-2.5127) == pytest.approx(1.0, abs=1e-4)  # the rotor loop's RK3
+    assert rk3_amplification(-2.50) < 1.0 < rk3_amplification(-2.53)
     # The defaults pass at the shipped step and at 0.1 s; gains are accepted exactly up to the limit.
     gains = {k: getattr(FormationConfig().gains, k) for k in FormationConfig().gains.__dataclass_fields__}
     for dt in (0.02, 0.1):

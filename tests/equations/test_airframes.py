@@ -1,11 +1,14 @@
 """The rotor-level Crazyflie airframe against independent computations: hover, the mixer against
 the X-configuration's forces and moments, the motor's time constant, the drag force balance and
-the drag's rotation, the step's convergence (docs/physics.md, "Crazyflie")."""
+the drag's rotation, the integrator's order against scipy, the step's convergence (docs/physics.md,
+"Crazyflie")."""
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from formation_env import airframes as AF
+from formation_env import dynamics as D
 from formation_env.airframe_sim import fly, step_response_metrics
 from formation_env.kernels.records import ROTOR_SPEED
 
@@ -111,6 +114,49 @@ def test_drag_is_the_body_frame_matrix_rotated():
         got = AF.drag_acceleration(*v, *w, np.sin(phi), np.cos(phi), np.sin(th), np.cos(th), np.sin(psi), np.cos(psi),
                                    CF.drag_xy, CF.drag_z, Q.mass)  # fmt: skip
         np.testing.assert_allclose(got, expect, rtol=1e-10, atol=1e-14)
+
+
+def _rotor_rhs(x, commands, wind):
+    """The 16-d rotor state's derivative written out here: the motors' first-order lag, the
+    mixer, eqs. 1-6 (dynamics.derivative) and the drag as its rotated body-frame matrix."""
+    s, w = x[:12], x[12:]
+    out = np.empty(16)
+    out[:12] = D.derivative(s, AF.mixer(*w, *ARGS), Q)
+    phi, th, psi = s[6:9]
+    cz, sz, cy, sy, cx, sx = np.cos(psi), np.sin(psi), np.cos(th), np.sin(th), np.cos(phi), np.sin(phi)
+    R = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]]) @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    R = R @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    out[3:6] -= R @ np.diag([CF.drag_xy, CF.drag_xy, CF.drag_z]) @ R.T @ (s[3:6] - wind) / Q.mass
+    out[12:] = (commands - w) / CF.motor_tau
+    return out
+
+
+def test_the_rotor_loop_is_kutta_third_order():
+    """One step is Kutta's RK3 (k3 at s - h k1 + 2 h k2, weights 1, 4, 1 over 6) of the
+    right-hand side written out independently, and over 1 s of tilted, spinning flight in wind
+    under held unequal rotor commands the error against scipy's DOP853 falls 8x a halving."""
+    x0 = np.zeros(16)
+    x0[2], x0[3:6], x0[6:9], x0[9:12] = 5.0, (0.5, -0.3, 0.2), (0.2, -0.15, 0.3), (0.8, -0.5, 0.4)
+    x0[12:] = CF.hover_speed(Q) * np.array([1.02, 0.97, 1.01, 0.99])
+    commands = CF.hover_speed(Q) * np.array([1.05, 0.95, 1.03, 0.98])
+    wind = np.array([2.0, -1.0, 0.5])
+
+    def flown(dt, steps):
+        s, w = x0[None, :12].copy(), x0[None, 12:].copy()
+        fly(s, w, commands[None], ROTOR_SPEED, dt=dt, substeps=steps, wind=wind)
+        return np.concatenate([s[0], w[0]])
+
+    h = 0.01
+    k1 = _rotor_rhs(x0, commands, wind)
+    k2 = _rotor_rhs(x0 + 0.5 * h * k1, commands, wind)
+    k3 = _rotor_rhs(x0 - h * k1 + 2 * h * k2, commands, wind)
+    np.testing.assert_allclose(flown(h, 1), x0 + h / 6 * (k1 + 4 * k2 + k3), rtol=1e-12, atol=1e-12)
+    ref = solve_ivp(lambda t, x: _rotor_rhs(x, commands, wind), (0.0, 1.0), x0, method="DOP853", rtol=1e-13,
+                    atol=1e-13).y[:, -1]  # fmt: skip
+    scale = np.r_[np.ones(12), np.full(4, 1e-3)]  # rotor speeds in krad/s, the rest in SI
+    e1 = np.abs((flown(0.02, 50) - ref) * scale).max()
+    e2 = np.abs((flown(0.01, 100) - ref) * scale).max()
+    assert 6 < e1 / e2 < 10  # 8 for third order (16 for RK4, 4 for second order)
 
 
 def test_retuned_cascade_step_responses():
