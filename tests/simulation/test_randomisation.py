@@ -116,7 +116,10 @@ def test_mass_and_thrust_factors_against_the_open_loop_force_balance():
 
 def test_motor_time_constant_factor_is_the_step_responses_time_constant():
     """A rotor-speed step, fitted with w(t) = w1 + (w0 - w1) exp(-t / tau) (scipy's curve_fit):
-    tau is the nominal time constant times the quadrotor's factor."""
+    tau is the nominal time constant times the quadrotor's factor, as the rotor loop's RK3 step
+    h flies it: each step multiplies the error by R(-h / tau) = 1 - x + x^2/2 - x^3/6 (x = h / tau),
+    the time constant -h / ln R, about tau (1 - x^3 / 24) (1.4e-5 short of the nominal tau at the Crazyflie's
+    10 ms)."""
     core = rotor_core(1, motor_tau=(0.6, 1.5))
     c = core.config
     w0 = c.rotors.hover_speed(c.quad)
@@ -131,7 +134,9 @@ def test_motor_time_constant_factor_is_the_step_responses_time_constant():
     factors = np.array(core.randomisation(0)["vehicle"]["motor_tau_scale"])
     for i in range(3):
         (tau,), _ = curve_fit(lambda t, tau: w1 + (w0 - w1) * np.exp(-t / tau), times, speeds[:, i], p0=[0.1])
-        assert tau == pytest.approx(c.rotors.motor_tau * factors[i], rel=1e-5)
+        x = c.sim_dt / (c.rotors.motor_tau * factors[i])
+        assert tau == pytest.approx(-c.sim_dt / np.log(1 - x + x * x / 2 - x**3 / 6), rel=1e-9)
+        assert tau == pytest.approx(c.rotors.motor_tau * factors[i], rel=x**3 / 20)  # RK3's x^3/24, leading
     assert np.ptp(factors) > 0.05  # the three differ
 
 
