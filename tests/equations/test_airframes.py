@@ -100,16 +100,21 @@ def test_terminal_velocity_in_wind_is_the_drag_force_balance():
     np.testing.assert_allclose(s[0, 3:6], expect, atol=1e-4)
 
 
+def _body_to_earth(phi, th, psi):
+    """The rotation of the Euler angles (ZYX), built from its three elementary rotations."""
+    rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1]])
+    ry = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
+    rx = np.array([[1, 0, 0], [0, np.cos(phi), -np.sin(phi)], [0, np.sin(phi), np.cos(phi)]])
+    return rz @ ry @ rx
+
+
 def test_drag_is_the_body_frame_matrix_rotated():
     """-R diag(dxy, dxy, dz) R^T (v - w) / m, with R built from the Euler angles (ZYX)."""
     rng = np.random.default_rng(1)
     for _ in range(20):
         phi, th, psi = rng.uniform(-1, 1, 3)
         v, w = rng.normal(size=3), rng.normal(size=3)
-        rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1]])
-        ry = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
-        rx = np.array([[1, 0, 0], [0, np.cos(phi), -np.sin(phi)], [0, np.sin(phi), np.cos(phi)]])
-        R = rz @ ry @ rx
+        R = _body_to_earth(phi, th, psi)
         expect = -R @ np.diag([CF.drag_xy, CF.drag_xy, CF.drag_z]) @ R.T @ (v - w) / Q.mass
         got = AF.drag_acceleration(*v, *w, np.sin(phi), np.cos(phi), np.sin(th), np.cos(th), np.sin(psi), np.cos(psi),
                                    CF.drag_xy, CF.drag_z, Q.mass)  # fmt: skip
@@ -122,10 +127,7 @@ def _rotor_rhs(x, commands, wind):
     s, w = x[:12], x[12:]
     out = np.empty(16)
     out[:12] = D.derivative(s, AF.mixer(*w, *ARGS), Q)
-    phi, th, psi = s[6:9]
-    cz, sz, cy, sy, cx, sx = np.cos(psi), np.sin(psi), np.cos(th), np.sin(th), np.cos(phi), np.sin(phi)
-    R = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]]) @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    R = R @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    R = _body_to_earth(*s[6:9])
     out[3:6] -= R @ np.diag([CF.drag_xy, CF.drag_xy, CF.drag_z]) @ R.T @ (s[3:6] - wind) / Q.mass
     out[12:] = (commands - w) / CF.motor_tau
     return out
