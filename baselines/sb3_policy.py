@@ -36,6 +36,7 @@ SPACE_KEYS = (
     "residual_safety",
     "residual_base",
     "residual_gate",
+    "residual_base_obstacles",
     "ctrl_dt",
 )
 # Settings a model's JSON may record (older ones do) that it does not bring to an evaluation: the

@@ -81,6 +81,9 @@ class FormationConfig:
     residual_clearance: float = 0.0
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
+    # apf_residual: how many of the sensed obstacles, nearest first, the base setpoint's search
+    # takes (None: all num_obstacles_observed); the clearance checks of residual_safety take all
+    residual_base_obstacles: int | None = None
     # The vehicle's fields below, quad, gains, limits, sim_dt and control_dt, left at None take the
     # airframe's own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.01 s);
     # a mapping replaces those fields of the airframe's own; a value given is flown as given.
@@ -295,6 +298,15 @@ def _check_fields(c: FormationConfig) -> None:
     V.choice("action_type", c.action_type, list(ACTION_TYPE_OBJECTS))
     V.choice("residual_base", c.residual_base, RESIDUAL_BASES)
     V.choice("residual_gate", c.residual_gate, RESIDUAL_GATES)
+    if c.residual_base_obstacles is not None:
+        m = c.num_obstacles_observed
+        put(
+            "residual_base_obstacles",
+            V.integer(
+                "residual_base_obstacles", c.residual_base_obstacles, 0, m,
+                what=f"in [0, {m}] (at most num_obstacles_observed; an integer or None)",
+            ),
+        )  # fmt: skip
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
     put("residual_clearance", V.non_negative("residual_clearance", c.residual_clearance, c.sensing_radius))
     if c.residual_clearance and not c.residual_safety:

@@ -75,7 +75,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
       to a clear line of sight (:func:`formation_env.guidance.line_of_sight`, not the paper's):
       ``a = 0`` is then ``baselines.APFLOSPolicy``. With ``residual_gate="diverted"`` the
       correction acts only where the search's setpoint is not the slot target itself (so a
-      formation at rest between near neighbours keeps the base's precision).
+      formation at rest between near neighbours keeps the base's precision). With
+      ``residual_base_obstacles=k`` the base's search senses only the ``k`` nearest of the
+      observed obstacles (the policy and ``residual_safety``'s check see them all): the line of
+      sight over eight obstacles stalls in a funnel that it flies through over four.
     * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
       thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
       the agent step.

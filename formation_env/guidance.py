@@ -177,8 +177,16 @@ def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: Rep
     """``apf_residual``: the setpoint an action corrects (..., 3), relative to the quadrotor
     (``config.residual_base``: the APF + PD one, or it kept to a line of sight), and whether the
     correction acts (...) (``config.residual_gate``: where the AP search runs, or only where it
-    has also left the slot target). ``config`` is a :class:`formation_env.config.FormationConfig`."""
+    has also left the slot target). With ``config.residual_base_obstacles``, the base senses only
+    that many obstacles, nearest first (the observation's order); ``reps``, if given, stays whole.
+    ``config`` is a :class:`formation_env.config.FormationConfig`."""
     lead = lead_time(config.gains)
+    reps = repulsors(obs, layout, config.quad_radius) if reps is None else reps
+    if config.residual_base_obstacles is not None:  # the base senses only the nearest obstacles
+        rep, radii, mask = reps
+        mask = mask.copy()
+        mask[..., layout.num_neighbors + config.residual_base_obstacles :] = False
+        reps = (rep, radii, mask)
     base, near = apf_setpoint(
         obs, layout, config.quad_radius, config.apf, lead, True, reps, los=config.residual_base == "apf_los"
     )

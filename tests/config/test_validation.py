@@ -57,6 +57,8 @@ def test_start_noise_that_leaves_the_bounds_is_refused():
         ("residual_safety", 1, "residual_safety must be True or False, got 1"),
         ("residual_clearance", -0.1, r"residual_clearance must be a finite number in \[0, 2\], got -0.1"),
         ("residual_clearance", 2.5, r"residual_clearance must be a finite number in \[0, 2\], got 2.5"),
+        ("residual_base_obstacles", 5, r"residual_base_obstacles must be in \[0, 4\] \(at most num_obstacles_observed"),
+        ("residual_base_obstacles", 2.0, "residual_base_obstacles must be in .*got 2.0 of type float"),
         ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
         ("obstacles", [(6, 3), (1, 9), (-3, 1)], r"obstacles must be an \(M, 3\) array .*got shape \(3, 2\)"),
         ("obstacles", [(6.0, 3.0, 0.3), (1.0, 9.0)], "obstacles must be .*rows of different lengths"),

@@ -103,6 +103,42 @@ def test_apf_residual_with_zero_correction_is_the_paper_policy(base, scenario):
     assert np.all(cls(res).act(o) == 0)
 
 
+def test_a_base_that_senses_fewer_obstacles_is_the_line_of_sight_with_that_many():
+    """``residual_base_obstacles=4`` on eight sensed obstacles: with no correction it flies the
+    APFLOSPolicy that senses four (in the funnel, where the two differ most), and ``8`` is the
+    whole observation, the same bits as ``None``."""
+    from baselines import APFLOSPolicy
+    from formation_env.core import FormationCore
+
+    los4 = make_config("funnel", num_obstacles_observed=4)
+    kw = dict(action_type="apf_residual", residual_base="apf_los", num_obstacles_observed=8)
+    res = make_config("funnel", residual_base_obstacles=4, **kw)
+
+    class Zero:
+        def act(self, obs):
+            return np.zeros(obs.shape[:-1] + (3,), dtype=np.float32)
+
+    seeds = range(5000, 5004)
+    a = run_episodes(APFLOSPolicy(los4), los4, seeds, record=True)
+    b = run_episodes(Zero(), res, seeds, record=True)
+    c = run_episodes(APFLOSPolicy(make_config("funnel", num_obstacles_observed=8)), res, seeds, record=True)
+    far = 0.0
+    for ea, eb, ec in zip(a, b, c):
+        pa, pb, pc = (e["trajectory"]["positions"] for e in (ea, eb, ec))
+        assert pa.shape == pb.shape and np.abs(pa - pb).max() < 1e-4
+        n = min(len(pa), len(pc))
+        far = max(far, np.abs(pa[:n] - pc[:n]).max())
+    assert far > 0.5  # sensing eight moves the line of sight's flight in the funnel
+    guidance = []
+    for k in (None, 8):
+        core = FormationCore(make_config("funnel", residual_base_obstacles=k, **kw), 4)
+        obs = core.reset(seeds=range(4))
+        for _ in range(40):
+            obs = core.step(np.zeros((4, 3, 3))).obs
+        guidance.append(obs[..., core.layout.guidance_slice])
+    assert np.array_equal(*guidance)
+
+
 def test_apf_residual_observes_the_setpoint_it_corrects():
     """Its last four entries are the APF + PD setpoint the env adds the correction to (relative to
     the quadrotor) and whether the correction acts; dead agents see zeros."""
