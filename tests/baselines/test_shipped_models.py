@@ -57,28 +57,40 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     meta, shipped = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), load_meta(os.path.join(ROOT, SHIPPED_MODEL))
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
 
-    # The same action, observation and residual settings as the shipped model was trained with
-    # (its JSON predates NOT_CARRIED; its run-time settings were set after training).
+    # The same action, observation and residual settings as the run the shipped model was
+    # fine-tuned from (25.8M transitions, docs/training.md), whose recipe the randomised one
+    # took: the fine-tune's base senses four obstacles and trains with the clearance shield,
+    # which the randomised model got after training (its run-time settings).
     def as_trained(m):
-        return {k: v for k, v in m["env"].items() if k not in NOT_CARRIED and k not in m["run_time_settings"]}
+        return {k: v for k, v in m["env"].items() if k not in NOT_CARRIED and k not in m.get("run_time_settings", {})}
 
-    assert as_trained(meta) == as_trained(shipped)
-    assert meta["hyperparameters"] == shipped["hyperparameters"]
+    fine_tune = {"residual_base_obstacles": 4, "residual_clearance": 0.1}
+    assert shipped["init_from"]["timesteps"] == 25_823_040
+    assert {k: shipped["env"][k] for k in fine_tune} == fine_tune
+    assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}
+    # The fine-tune's learning rate, 1e-4, is a third of the recipe's.
+    assert shipped["hyperparameters"]["learning_rate"] == 1e-4
+    assert meta["hyperparameters"] == {**shipped["hyperparameters"], "learning_rate": 3e-4}
     # The one change of the recipe (docs/training.md): the effort weight 1.0 instead of 0.3.
     assert shipped["training_reward"] == {"effort": 0.3} and meta["training_reward"] == {"effort": 1.0}
 
 
-@pytest.mark.parametrize("model", [SHIPPED_MODEL, RANDOMISED_MODEL])
-def test_the_shipped_models_fly_with_the_clearance_shield_set_after_training(model):
-    meta = load_meta(os.path.join(ROOT, model))
+def test_the_randomised_model_flies_with_the_clearance_shield_set_after_training():
+    meta = load_meta(os.path.join(ROOT, RANDOMISED_MODEL))
     later = meta["run_time_settings"]["residual_clearance"]
     assert meta["env"]["residual_clearance"] == later["value"] == 0.1 and later["trained_with"] == 0.0
     assert meta["config"].get("residual_clearance", 0.0) == later["trained_with"]  # its training config
+
+
+@pytest.mark.parametrize("model", [SHIPPED_MODEL, RANDOMISED_MODEL])
+def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model):
     from baselines.evaluate import config_for
 
-    shipped = os.path.join(ROOT, model)
-    assert config_for(shipped, "forest").residual_clearance == 0.1  # carried to every evaluation
+    meta, shipped = load_meta(os.path.join(ROOT, model)), os.path.join(ROOT, model)
+    assert model != SHIPPED_MODEL or meta["config"]["residual_clearance"] == 0.1  # trained with it
+    assert config_for(shipped, "forest").residual_clearance == 0.1
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
+    assert config_for(shipped, "funnel").residual_base_obstacles == meta["env"].get("residual_base_obstacles")
 
 
 def test_randomised_model_flies_the_randomised_crazyflie_without_nan():

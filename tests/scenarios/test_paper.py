@@ -121,14 +121,16 @@ def test_a_base_that_senses_fewer_obstacles_is_the_line_of_sight_with_that_many(
     seeds = range(5000, 5004)
     a = run_episodes(APFLOSPolicy(los4), los4, seeds, record=True)
     b = run_episodes(Zero(), res, seeds, record=True)
-    c = run_episodes(APFLOSPolicy(make_config("funnel", num_obstacles_observed=8)), res, seeds, record=True)
+    los8 = make_config("funnel", num_obstacles_observed=8)
+    c = run_episodes(APFLOSPolicy(los8), los8, seeds, record=True)
     far = 0.0
     for ea, eb, ec in zip(a, b, c):
         pa, pb, pc = (e["trajectory"]["positions"] for e in (ea, eb, ec))
         assert pa.shape == pb.shape and np.abs(pa - pb).max() < 1e-4
         n = min(len(pa), len(pc))
         far = max(far, np.abs(pa[:n] - pc[:n]).max())
-    assert far > 0.5  # sensing eight moves the line of sight's flight in the funnel
+    assert far > 0.5  # sensing eight moves the line of sight's flight in the funnel,
+    assert all(e["success"] for e in a) and not all(e["success"] for e in c)  # and stalls it there
     guidance = []
     for k in (None, 8):
         core = FormationCore(make_config("funnel", residual_base_obstacles=k, **kw), 4)
