@@ -453,7 +453,7 @@ def _rk3_rotor(s, c, P, R, wind, Q, h):
     """One step of Kutta's third-order method (Butcher tableau: c = (0, 1/2, 1), a21 = 1/2,
     a31 = -1, a32 = 2, b = (1, 4, 1) / 6; Hairer, Norsett and Wanner, Solving ODEs I, II.1): three
     evaluations of the right-hand side where RK4 takes four, converged at the Crazyflie's step
-    (docs/physics.md, "Physics step of the Crazyflie")."""
+    (docs/physics.md, "Crazyflie 2.x at rotor level", its physics step)."""
     k1 = _rhs_rotor(s, c, P, R, wind, Q)
     k2 = _rhs_rotor(_axpy16(s, k1, 0.5 * h), c, P, R, wind, Q)
     k3 = _rhs_rotor(_lin16(s, k1, k2, -h, 2.0 * h), c, P, R, wind, Q)
