@@ -177,12 +177,17 @@ def test_an_unreadable_or_stale_npz_is_named(model):
 
 
 def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path, shipped_model):
-    """Models saved before the JSON recorded digests load as before; their parts are still checked."""
+    """The shipped model's JSON records its files' digests; a model saved before the JSON did (the
+    shipped one without them) loads as before, its parts still checked."""
     m, meta, (mean, _) = load_model(shipped_model)
-    assert "files" not in meta and mean.shape == m.observation_space.shape == (66,)
+    assert set(meta["files"]) == {"model", "obs_norm"} and mean.shape == m.observation_space.shape == (66,)
     path = str(tmp_path / "shipped.zip")
-    for src, dst in ((shipped_model, path), (meta_path(shipped_model), meta_path(path))):
-        shutil.copy(src, dst)
+    shutil.copy(shipped_model, path)
+    shutil.copy(norm_path(shipped_model), norm_path(path))
+    older = {k: v for k, v in meta.items() if k != "files"}
+    with open(meta_path(path), "w") as f:
+        json.dump(older, f)
+    assert np.array_equal(load_model(path)[2][0], mean)
     np.savez(norm_path(path), mean=np.zeros(3), var=np.ones(3))
     with pytest.raises(ModelFileError, match=r"shipped\.obs_norm\.npz: mean has shape \(3,\)"):
         SB3Policy(path, make_config("paper_obstacle", **meta["env"]))

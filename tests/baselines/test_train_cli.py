@@ -13,7 +13,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 SHIPPED = os.path.join(ROOT, "baselines", "models", "ppo_apf_residual.zip")
 # The settings the shipped model observes and acts with (its JSON's env).
-SHIPPED_ENV = {"num_obstacles_observed": 8, "residual_base": "apf_los", "residual_gate": "diverted"}
+SHIPPED_ENV = {
+    "num_obstacles_observed": 8,
+    "residual_base": "apf_los",
+    "residual_gate": "diverted",
+    "residual_base_obstacles": 4,
+}
 
 
 def bad_cases(tmp_path):
