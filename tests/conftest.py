@@ -58,6 +58,30 @@ def shipped_settings(shipped_model) -> dict:
     return load_meta(shipped_model)["env"]
 
 
+@pytest.fixture(scope="session")
+def copy_model():
+    """``copy(src, dst, **meta_changes)``: a saved model's three files copied to ``dst`` (a .zip
+    path), its JSON's top-level keys replaced by ``meta_changes`` (None removes one); returns
+    ``dst`` as a string."""
+    import json
+    import shutil
+
+    from baselines.sb3_policy import meta_path, norm_path
+
+    def copy(src, dst, **meta_changes) -> str:
+        src, dst = str(src), str(dst)
+        shutil.copy(src, dst)
+        shutil.copy(norm_path(src), norm_path(dst))
+        with open(meta_path(src)) as f:
+            meta = json.load(f)
+        meta.update(meta_changes)
+        with open(meta_path(dst), "w") as f:
+            json.dump({k: v for k, v in meta.items() if v is not None}, f)
+        return dst
+
+    return copy
+
+
 @pytest.fixture(params=MODEL_SCENARIOS)
 def model_scenario(request) -> str:
     return request.param

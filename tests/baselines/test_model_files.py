@@ -39,12 +39,9 @@ def saved(tmp_path_factory):
 
 
 @pytest.fixture
-def model(saved, tmp_path):
+def model(saved, tmp_path, copy_model):
     """A fresh copy of the saved model's three files, to break."""
-    path = str(tmp_path / "m.zip")
-    for src, dst in ((saved, path), (norm_path(saved), norm_path(path)), (meta_path(saved), meta_path(path))):
-        shutil.copy(src, dst)
-    return path
+    return copy_model(saved, tmp_path / "m.zip")
 
 
 def rewrite_meta(path, **changes):
@@ -176,17 +173,12 @@ def test_an_unreadable_or_stale_npz_is_named(model):
         load_model(model)
 
 
-def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path, shipped_model):
+def test_the_shipped_model_loads_and_a_broken_copy_is_named(tmp_path, shipped_model, copy_model):
     """The shipped model's JSON records its files' digests; a model saved before the JSON did (the
     shipped one without them) loads as before, its parts still checked."""
     m, meta, (mean, _) = load_model(shipped_model)
     assert set(meta["files"]) == {"model", "obs_norm"} and mean.shape == m.observation_space.shape == (66,)
-    path = str(tmp_path / "shipped.zip")
-    shutil.copy(shipped_model, path)
-    shutil.copy(norm_path(shipped_model), norm_path(path))
-    older = {k: v for k, v in meta.items() if k != "files"}
-    with open(meta_path(path), "w") as f:
-        json.dump(older, f)
+    path = copy_model(shipped_model, tmp_path / "shipped.zip", files=None)
     assert np.array_equal(load_model(path)[2][0], mean)
     np.savez(norm_path(path), mean=np.zeros(3), var=np.ones(3))
     with pytest.raises(ModelFileError, match=r"shipped\.obs_norm\.npz: mean has shape \(3,\)"):

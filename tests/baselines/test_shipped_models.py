@@ -86,7 +86,8 @@ def test_the_randomised_model_flies_with_the_clearance_shield_set_after_training
 def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model):
     from baselines.evaluate import config_for
 
-    meta, shipped = load_meta(os.path.join(ROOT, model)), os.path.join(ROOT, model)
+    shipped = os.path.join(ROOT, model)
+    meta = load_meta(shipped)
     assert model != SHIPPED_MODEL or meta["config"]["residual_clearance"] == 0.1  # trained with it
     assert config_for(shipped, "forest").residual_clearance == 0.1
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0

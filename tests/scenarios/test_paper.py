@@ -77,6 +77,13 @@ def test_halving_the_physics_step_changes_apf_trajectories_by_under_1_cm():
         assert np.abs(pa - pb).max() < 0.01
 
 
+class ZeroCorrection:
+    """An ``apf_residual`` policy that never corrects: the base setpoint flown as it is."""
+
+    def act(self, obs):
+        return np.zeros(obs.shape[:-1] + (3,), dtype=np.float32)
+
+
 @pytest.mark.parametrize("base,scenario", [("apf", "paper_obstacle"), ("apf_los", "forest_dense")])
 def test_apf_residual_with_zero_correction_is_the_paper_policy(base, scenario):
     """The env's base of ``apf_residual`` and the baseline of the same name are one function:
@@ -88,11 +95,7 @@ def test_apf_residual_with_zero_correction_is_the_paper_policy(base, scenario):
     cls = APFPDPolicy if base == "apf" else APFLOSPolicy
     a = run_episodes(cls(pos), pos, range(3), record=True)
 
-    class Zero:
-        def act(self, obs):
-            return np.zeros(obs.shape[:-1] + (3,), dtype=np.float32)
-
-    b = run_episodes(Zero(), res, range(3), record=True)
+    b = run_episodes(ZeroCorrection(), res, range(3), record=True)
     for ea, eb in zip(a, b):
         # Equal but for the float32 rounding of the baseline's position action.
         assert np.abs(ea["trajectory"]["positions"] - eb["trajectory"]["positions"]).max() < 1e-4
@@ -114,13 +117,9 @@ def test_a_base_that_senses_fewer_obstacles_is_the_line_of_sight_with_that_many(
     kw = dict(action_type="apf_residual", residual_base="apf_los", num_obstacles_observed=8)
     res = make_config("funnel", residual_base_obstacles=4, **kw)
 
-    class Zero:
-        def act(self, obs):
-            return np.zeros(obs.shape[:-1] + (3,), dtype=np.float32)
-
     seeds = range(5000, 5004)
     a = run_episodes(APFLOSPolicy(los4), los4, seeds, record=True)
-    b = run_episodes(Zero(), res, seeds, record=True)
+    b = run_episodes(ZeroCorrection(), res, seeds, record=True)
     los8 = make_config("funnel", num_obstacles_observed=8)
     c = run_episodes(APFLOSPolicy(los8), los8, seeds, record=True)
     far = 0.0

@@ -3,8 +3,6 @@ wind on (same seed same bits, a batch equals single environments, serial equals 
 physics step's convergence, the global state, and the paper's airframe untouched."""
 
 import dataclasses
-import json
-import shutil
 
 import numpy as np
 import pytest
@@ -13,7 +11,7 @@ import formation_env
 from baselines import APFPDPolicy
 from baselines.evaluate import config_for, run_episodes
 from baselines.reference_scores import SHIPPED_MODEL
-from baselines.sb3_policy import load_meta, meta_path, norm_path
+from baselines.sb3_policy import load_meta
 from formation_env import airframes as AF
 from formation_env.control import Gains
 from formation_env.core import FormationCore
@@ -66,15 +64,10 @@ def test_a_vehicle_field_given_is_flown_as_given_whatever_its_value():
         formation_env.make_config("cf_paper", quad=QuadParams())
 
 
-def test_a_saved_model_does_not_bring_its_physics_step(tmp_path):
+def test_a_saved_model_does_not_bring_its_physics_step(tmp_path, copy_model):
     # Older models' JSONs record the paper's 0.02 s; the Crazyflie scenario keeps its 10 ms.
-    model = str(tmp_path / "older.zip")
-    meta = load_meta(SHIPPED_MODEL)
-    meta["env"]["sim_dt"] = AF.PAPER_SIM_DT
-    shutil.copyfile(SHIPPED_MODEL, model)
-    shutil.copyfile(norm_path(SHIPPED_MODEL), norm_path(model))
-    with open(meta_path(model), "w") as f:
-        json.dump(meta, f)
+    env = {**load_meta(SHIPPED_MODEL)["env"], "sim_dt": AF.PAPER_SIM_DT}
+    model = copy_model(SHIPPED_MODEL, tmp_path / "older.zip", env=env)
     cfg = config_for(model, "cf_forest_strong_wind")
     assert cfg.sim_dt == AF.CRAZYFLIE_SIM_DT and cfg.action_type == "apf_residual" and cfg.num_neighbors == 2
     assert config_for(model, "cf_paper", sim_dt=0.01).sim_dt == 0.01
