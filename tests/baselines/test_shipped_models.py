@@ -77,11 +77,18 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert shipped["training_reward"] == {"effort": 0.3} and meta["training_reward"] == {"effort": 1.0}
 
 
-def test_the_randomised_model_flies_with_the_clearance_shield_set_after_training():
-    meta = load_meta(os.path.join(ROOT, RANDOMISED_MODEL))
-    later = meta["run_time_settings"]["residual_clearance"]
-    assert meta["env"]["residual_clearance"] == later["value"] == 0.1 and later["trained_with"] == 0.0
-    assert meta["config"].get("residual_clearance", 0.0) == later["trained_with"]  # its training config
+@pytest.mark.parametrize(
+    "model, setting", [(RANDOMISED_MODEL, "residual_clearance"), (SHIPPED_MODEL, "residual_neighbor_margin")]
+)
+def test_the_shipped_models_fly_with_the_settings_set_after_training(model, setting):
+    # The randomised model's clearance shield (0.1 m) and the shipped one's neighbour margin
+    # (0.2 m) were chosen on validation seeds after training (docs/training.md): its env flies
+    # the value, its training config kept the one it trained with.
+    meta = load_meta(os.path.join(ROOT, model))
+    later = meta["run_time_settings"][setting]
+    assert meta["env"][setting] == later["value"] > later["trained_with"] == 0.0
+    assert meta["config"].get(setting, 0.0) == later["trained_with"]  # its training config
+    assert set(later) == {"value", "trained_with", "set_on", "why"} and "validation" in later["why"]
 
 
 @pytest.mark.parametrize("model", [SHIPPED_MODEL, RANDOMISED_MODEL])
@@ -94,6 +101,8 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
     assert config_for(shipped, "forest").residual_clearance == 0.1
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
     assert config_for(shipped, "funnel").residual_base_obstacles == meta["env"].get("residual_base_obstacles")
+    margin = meta["env"].get("residual_neighbor_margin", 0.0)
+    assert config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
 
 
 def test_randomised_model_flies_the_randomised_crazyflie_without_nan():
