@@ -9,8 +9,10 @@ agent step of 0.1 s: 1.75e-4 sqrt(10) = 5.5e-4 rad/s. The rest are this project'
 measurements: a 2 cm position bias and 1 cm altitude noise (an indoor positioning system's
 systematic offset and a range finder's), relative sensing of neighbours and obstacles at 5 cm
 and 5 cm/s with a 2 cm bias (an onboard relative sensor, a decimetre-class ranging radio or a
-camera), a 20 s bias correlation time, one agent step (0.1 s) of observation latency, and
-every level drawn per episode between half and one and a half times these.
+camera), a 20 s bias correlation time, one agent step (0.1 s) of observation latency (about
+four times the 11-26 ms measured on a motion-capture Crazyflie swarm of 1 to 49 vehicles:
+Preiss et al., "Crazyswarm: A Large Nano-Quadcopter Swarm", ICRA 2017, Sec. XI-A), and every
+level drawn per episode between half and one and a half times these.
 """
 
 from __future__ import annotations
