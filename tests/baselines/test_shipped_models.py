@@ -102,7 +102,9 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
     assert config_for(shipped, "funnel").residual_base_obstacles == meta["env"].get("residual_base_obstacles")
     margin = meta["env"].get("residual_neighbor_margin", 0.0)
-    assert config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
+    assert (
+        config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
+    )
 
 
 def test_randomised_model_flies_the_randomised_crazyflie_without_nan():
