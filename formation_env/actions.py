@@ -189,17 +189,40 @@ def _led_rotor_speeds(u: NDArray, obs: NDArray, config: Any) -> tuple[NDArray, N
 class ResidualCache:
     """What the APF search made of a batch's last observation (which shows the first two), for
     the next step: the setpoint relative to the quadrotor (B, N, 3), whether the correction acts
-    (B, N), and the sensed repulsors (positions (B, N, R, 2), contact radii and presence (B, N, R))."""
+    (B, N), the sensed repulsors (positions (B, N, R, 2), contact radii and presence (B, N, R),
+    neighbours first) and the neighbours' relative velocities (B, N, K, 2)."""
 
     base: NDArray[np.float64]
     acts: NDArray[np.bool_]
     repulsors: NDArray[np.float64]
     radii: NDArray[np.float64]
     present: NDArray[np.bool_]
+    neighbor_velocity: NDArray[np.float64]
 
-    def store(self, envs: Any, base: NDArray, acts: NDArray, reps: tuple) -> None:
-        for cached, new in zip((self.base, self.acts, self.repulsors, self.radii, self.present), (base, acts, *reps)):
+    def store(self, envs: Any, base: NDArray, acts: NDArray, reps: tuple, neighbor_velocity: NDArray) -> None:
+        fields = (self.base, self.acts, self.repulsors, self.radii, self.present, self.neighbor_velocity)
+        for cached, new in zip(fields, (base, acts, *reps, neighbor_velocity)):
             cached[envs] = new
+
+    def shield_repulsors(self, config: Any) -> tuple[NDArray, NDArray, NDArray]:
+        """The repulsors ``residual_safety`` checks a correction against: the sensed ones, each
+        neighbour ``residual_neighbor_margin`` larger."""
+        if not config.residual_neighbor_margin:
+            return self.repulsors, self.radii, self.present
+        radii = self.radii.copy()
+        radii[..., : self.neighbor_velocity.shape[-2]] += config.residual_neighbor_margin
+        return self.repulsors, radii, self.present
+
+    def closing(self, radii: NDArray, horizon: float) -> NDArray[np.bool_]:
+        """(B, N): whether a sensed neighbour that is closing in comes within its contact radius
+        (``radii``'s first K) in the plane within ``horizon`` s if both keep their present
+        velocities (one already that near but moving away does not count: holding would keep it)."""
+        k = self.neighbor_velocity.shape[-2]
+        p, v = self.repulsors[..., :k, :], self.neighbor_velocity
+        approach = -(p * v).sum(axis=-1)  # > 0 while closing in
+        t = np.clip(approach / np.maximum((v * v).sum(axis=-1), 1e-12), 0.0, horizon)  # the closest approach
+        nearest = np.linalg.norm(p + t[..., None] * v, axis=-1)
+        return np.any(self.present[..., :k] & (approach > 0.0) & (nearest < radii[..., :k]), axis=-1)
 
 
 def _residual_scale(config: Any) -> NDArray[np.float64]:
@@ -228,6 +251,7 @@ class APFResidualAction(ActionType):
             np.zeros((b, n, r, 2)),
             np.zeros((b, n, r)),
             np.zeros((b, n, r), dtype=bool),
+            np.zeros((b, n, layout.num_neighbors, 2)),
         )
 
     def observed(self, obs: NDArray[np.float32], cache: ResidualCache | None, envs: Any, config: Any) -> None:
@@ -241,21 +265,21 @@ class APFResidualAction(ActionType):
         obs[..., g.start : g.start + 3] = np.clip(base, low[g][:3], high[g][:3])
         obs[..., g.start + 3] = acts
         if cache is not None:
-            cache.store(envs, base, acts, reps)
+            velocity = layout.neighbors(obs)[..., O.NEIGHBOR_VELOCITY : O.NEIGHBOR_VELOCITY + 2]
+            cache.store(envs, base, acts, reps, velocity)
 
     def kernel_actions(self, actions: NDArray[np.float64], cache: ResidualCache, config: Any) -> NDArray[np.float64]:
         """The base setpoint from the observation the agents just had, corrected where the gate
         is open, and kept to the APF's own admissibility with ``residual_safety`` (and to
-        ``residual_clearance``, with the neighbours ``residual_neighbor_margin`` larger)."""
+        ``residual_clearance``, with the neighbours as :meth:`ResidualCache.shield_repulsors` counts them)."""
         b, n = actions.shape[:2]
         setpoint = cache.base + np.clip(actions, -1.0, 1.0) * _residual_scale(config) * cache.acts[..., None]
         if config.residual_safety:
-            radii = cache.radii
-            if config.residual_neighbor_margin:  # the neighbours come first (guidance.repulsors)
-                radii = radii.copy()
-                radii[..., : config.observation_layout.num_neighbors] += config.residual_neighbor_margin
-            reps = (cache.repulsors, radii, cache.present)
+            reps = cache.shield_repulsors(config)
             setpoint = safe_setpoint(reps, config.apf, setpoint, cache.base, clearance=config.residual_clearance)
+            if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor already closing fast
+                brake = cache.closing(reps[1], config.residual_neighbor_horizon)
+                setpoint[..., :2] = np.where(brake[..., None], 0.0, setpoint[..., :2])
         return (setpoint / _position_scale(config)[:3]).reshape(b * n, -1)
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:

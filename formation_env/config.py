@@ -82,6 +82,9 @@ class FormationConfig:
     # m, apf_residual with residual_safety: in that check a neighbour's contact radius grows by
     # this much, since it moves while the setpoint is flown (0: two quadrotor radii)
     residual_neighbor_margin: float = 0.0
+    # s, apf_residual with residual_safety: that check also counts each sensed neighbour where it
+    # will be this much later at the present relative velocity (0: only where it is)
+    residual_neighbor_horizon: float = 0.0
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
     # apf_residual: how many of the sensed obstacles, nearest first, the base setpoint's search
@@ -323,6 +326,13 @@ def _check_fields(c: FormationConfig) -> None:
         raise ConfigError(
             f"residual_neighbor_margin={margin} is a part of residual_safety's check, which is off; "
             "valid: residual_safety=True, or residual_neighbor_margin=0"
+        )
+    horizon = V.non_negative("residual_neighbor_horizon", c.residual_neighbor_horizon, c.episode_seconds)
+    put("residual_neighbor_horizon", horizon)
+    if horizon and not c.residual_safety:
+        raise ConfigError(
+            f"residual_neighbor_horizon={horizon} is a part of residual_safety's check, which is off; "
+            "valid: residual_safety=True, or residual_neighbor_horizon=0"
         )
     for name in ("position_range", "residual_range"):
         put(name, V.pair(name, getattr(c, name), 0.0, low_open=True, what="two positive finite numbers (xy, z) in m"))

@@ -81,7 +81,10 @@ class FormationParallelEnv(RenderMixin, ParallelEnv[str, NDArray[np.float32], ND
       sight over eight obstacles stalls in a funnel that it flies through over four.
       ``residual_clearance=c`` asks the corrected line to keep ``c`` from every repulsor too (or
       the base's own clearance where less), and ``residual_neighbor_margin=m`` counts each sensed
-      neighbour ``m`` larger in those checks, since it moves while the setpoint is flown.
+      neighbour ``m`` larger in those checks, since it moves while the setpoint is flown. A
+      setpoint line does not stop a quadrotor already moving fast: ``residual_neighbor_horizon=t``
+      holds a quadrotor where it is (its setpoint in the plane its own position) whenever a sensed
+      neighbour, so counted, would touch it within ``t`` s at their present relative velocity.
     * ``action_type="thrust_torque"``, ``A = 4``: ``u1 = (a0 + 1)/2 * u1_max`` (so 0 is hover at a
       thrust-to-weight of 2), ``u2, u3 = a * max_torque_xy``, ``u4 = a3 * max_torque_z``, held over
       the agent step.

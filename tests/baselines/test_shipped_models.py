@@ -78,12 +78,17 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
 
 
 @pytest.mark.parametrize(
-    "model, setting", [(RANDOMISED_MODEL, "residual_clearance"), (SHIPPED_MODEL, "residual_neighbor_margin")]
+    "model, setting",
+    [
+        (RANDOMISED_MODEL, "residual_clearance"),
+        (SHIPPED_MODEL, "residual_neighbor_margin"),
+        (SHIPPED_MODEL, "residual_neighbor_horizon"),
+    ],
 )
 def test_the_shipped_models_fly_with_the_settings_set_after_training(model, setting):
     # The randomised model's clearance shield (0.1 m) and the shipped one's neighbour margin
-    # (0.2 m) were chosen on validation seeds after training (docs/training.md): its env flies
-    # the value, its training config kept the one it trained with.
+    # (0.2 m) and horizon (0.45 s) were chosen on validation seeds after training
+    # (docs/training.md): its env flies the value, its training config kept the one it trained with.
     meta = load_meta(os.path.join(ROOT, model))
     later = meta["run_time_settings"][setting]
     assert meta["env"][setting] == later["value"] > later["trained_with"] == 0.0
@@ -104,6 +109,12 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
     margin = meta["env"].get("residual_neighbor_margin", 0.0)
     assert (
         config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
+    )
+    horizon = meta["env"].get("residual_neighbor_horizon", 0.0)
+    assert (
+        config_for(shipped, "l_shapes").residual_neighbor_horizon
+        == horizon
+        == (0.45 if model == SHIPPED_MODEL else 0.0)
     )
 
 

@@ -104,6 +104,7 @@ VALUES = {
     "residual_safety": st.one_of(st.booleans(), JUNK),
     "residual_clearance": number(0.0, 0.5),
     "residual_neighbor_margin": number(0.0, 0.5),
+    "residual_neighbor_horizon": number(0.0, 2.0),
     "residual_base": st.sampled_from(["apf", "apf_los", "los", None]),
     "residual_gate": st.sampled_from(["search", "diverted", "always"]),
     "residual_base_obstacles": st.one_of(st.none(), count(-1, 9), JUNK),

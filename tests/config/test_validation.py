@@ -63,6 +63,12 @@ def test_start_noise_that_leaves_the_bounds_is_refused():
             "0.2",
             r"residual_neighbor_margin must be a finite number .*got '0.2' of type str",
         ),
+        (
+            "residual_neighbor_horizon",
+            -0.5,
+            r"residual_neighbor_horizon must be a finite number in \[0, 35\], got -0.5",
+        ),
+        ("residual_neighbor_horizon", None, "residual_neighbor_horizon must be a finite number .*got None"),
         ("residual_base_obstacles", 5, r"residual_base_obstacles must be in \[0, 4\] \(at most num_obstacles_observed"),
         ("residual_base_obstacles", 2.0, "residual_base_obstacles must be in .*got 2.0 of type float"),
         ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
@@ -419,3 +425,11 @@ def test_a_neighbour_margin_without_the_residual_safety_check_is_refused():
             "forest", action_type="apf_residual", residual_neighbor_margin=0.25, residual_safety=False
         )
     assert formation_env.make_config("forest", residual_neighbor_margin=0.25).residual_neighbor_margin == 0.25
+
+
+def test_a_neighbour_horizon_without_the_residual_safety_check_is_refused():
+    with pytest.raises(ConfigError, match=r"residual_neighbor_horizon=0.5 is a part of residual_safety's check"):
+        formation_env.make_config(
+            "forest", action_type="apf_residual", residual_neighbor_horizon=0.5, residual_safety=False
+        )
+    assert formation_env.make_config("forest", residual_neighbor_horizon=0.5).residual_neighbor_horizon == 0.5

@@ -107,7 +107,7 @@ def test_the_residual_action_applies_the_configured_clearance():
     action = APFResidualAction()
     cache = ResidualCache(
         _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0]]]]), np.full((1, 1, 1), 0.45),
-        np.ones((1, 1, 1), bool),
+        np.ones((1, 1, 1), bool), np.zeros((1, 1, 0, 2)),
     )  # fmt: skip
     out = {}
     for c in (0.0, 0.15):
@@ -130,7 +130,7 @@ def test_the_neighbour_margin_widens_the_neighbours_alone_in_the_residual_check(
         present = np.array([[[as_neighbor, not as_neighbor]]])
         cache = ResidualCache(
             _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0], [1.0, 0.0]]]]),
-            np.full((1, 1, 2), 0.45), present,
+            np.full((1, 1, 2), 0.45), present, np.zeros((1, 1, 1, 2)),
         )  # fmt: skip
         out = {}
         for m in (0.0, 0.05):
@@ -145,3 +145,53 @@ def test_the_neighbour_margin_widens_the_neighbours_alone_in_the_residual_check(
         # With the margin a neighbour's surface is 0.06 m from the corrected setpoint, under the
         # APF's 0.1 m: the base is flown. An obstacle's is not widened.
         np.testing.assert_allclose(out[0.05], [0.2 if as_neighbor else 0.44, 0.0, 0.0], atol=1e-12)
+
+
+def _closing_cache(position, velocity):
+    """A cache of one quadrotor whose base setpoint is 0.5 m ahead (+x), with one neighbour at
+    ``position`` (2,) moving at ``velocity`` (2,) relative to it, and the correction acting."""
+    from formation_env.actions import ResidualCache
+
+    return ResidualCache(
+        np.array([[[0.5, 0.0, 0.0]]]), np.ones((1, 1), bool), np.array([[[position]]], float),
+        np.full((1, 1, 1), 0.3), np.ones((1, 1, 1), bool), np.array([[[velocity]]], float),
+    )  # fmt: skip
+
+
+def test_the_closing_check_matches_the_sampled_closest_approach():
+    """Against a brute-force closest approach over 20,001 instants of the horizon, for the
+    neighbours closing in (those moving away never count)."""
+    rng = np.random.default_rng(3)
+    p, v = rng.uniform(-2, 2, (400, 2)), rng.uniform(-3, 3, (400, 2))
+    for horizon in (0.2, 0.5, 1.5):
+        t = np.linspace(0.0, horizon, 20_001)
+        sampled = np.linalg.norm(p[:, None] + t[None, :, None] * v[:, None], axis=-1).min(axis=1)
+        closing = (p * v).sum(axis=1) < 0
+        for radius in (0.3, 0.5):
+            got = [_closing_cache(pi, vi).closing(np.full((1, 1, 1), radius), horizon)[0, 0] for pi, vi in zip(p, v)]
+            clear_of_edge = np.abs(sampled - radius) > 1e-3  # the sampling's own error is below 1e-3 m
+            want = closing & (sampled < radius)
+            assert np.array_equal(np.array(got)[clear_of_edge], want[clear_of_edge])
+            assert 0 < np.sum(got) < len(got)  # both outcomes drawn
+
+
+def test_the_neighbour_horizon_holds_a_quadrotor_closing_on_a_neighbour():
+    """1 m apart, closing at 2 m/s: they touch (0.3 m) after 0.35 s. A horizon of 0.5 s holds the
+    quadrotor where it is (its setpoint in the plane its own position); 0.2 s, or a neighbour
+    moving away, leaves the base setpoint as it was."""
+    from formation_env.actions import APFResidualAction
+    from formation_env.scenarios import make_config
+
+    action = APFResidualAction()
+    out = {}
+    for horizon, velocity in ((0.0, -2.0), (0.2, -2.0), (0.5, -2.0), (0.5, 2.0)):
+        cfg = make_config(
+            "paper_obstacle", action_type="apf_residual", num_neighbors=1, residual_neighbor_horizon=horizon
+        )
+        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
+        cache = _closing_cache([1.0, 0.0], [velocity, 0.0])
+        out[horizon, velocity] = action.kernel_actions(np.zeros((1, 1, 3)), cache, cfg)[0] * scale
+    np.testing.assert_allclose(out[0.0, -2.0], [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out[0.2, -2.0], [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out[0.5, -2.0], [0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out[0.5, 2.0], [0.5, 0.0, 0.0], atol=1e-12)
