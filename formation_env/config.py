@@ -314,26 +314,20 @@ def _check_fields(c: FormationConfig) -> None:
             ),
         )  # fmt: skip
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
-    put("residual_clearance", V.non_negative("residual_clearance", c.residual_clearance, c.sensing_radius))
-    if c.residual_clearance and not c.residual_safety:
-        raise ConfigError(
-            f"residual_clearance={c.residual_clearance} is a part of residual_safety's check, which is off; "
-            "valid: residual_safety=True, or residual_clearance=0"
-        )
-    margin = V.non_negative("residual_neighbor_margin", c.residual_neighbor_margin, c.sensing_radius)
-    put("residual_neighbor_margin", margin)
-    if margin and not c.residual_safety:
-        raise ConfigError(
-            f"residual_neighbor_margin={margin} is a part of residual_safety's check, which is off; "
-            "valid: residual_safety=True, or residual_neighbor_margin=0"
-        )
-    horizon = V.non_negative("residual_neighbor_horizon", c.residual_neighbor_horizon, c.episode_seconds)
-    put("residual_neighbor_horizon", horizon)
-    if horizon and not c.residual_safety:
-        raise ConfigError(
-            f"residual_neighbor_horizon={horizon} is a part of residual_safety's check, which is off; "
-            "valid: residual_safety=True, or residual_neighbor_horizon=0"
-        )
+    # residual_safety's own settings, each bounded by what it measures against
+    shield = {
+        "residual_clearance": c.sensing_radius,
+        "residual_neighbor_margin": c.sensing_radius,
+        "residual_neighbor_horizon": c.episode_seconds,
+    }
+    for name, high in shield.items():
+        value = V.non_negative(name, getattr(c, name), high)
+        put(name, value)
+        if value and not c.residual_safety:
+            raise ConfigError(
+                f"{name}={value} is a part of residual_safety's check, which is off; "
+                f"valid: residual_safety=True, or {name}=0"
+            )
     for name in ("position_range", "residual_range"):
         put(name, V.pair(name, getattr(c, name), 0.0, low_open=True, what="two positive finite numbers (xy, z) in m"))
     for name in ("formation", "start"):
