@@ -277,9 +277,8 @@ class APFResidualAction(ActionType):
         if config.residual_safety:
             reps = cache.shield_repulsors(config)
             setpoint = safe_setpoint(reps, config.apf, setpoint, cache.base, clearance=config.residual_clearance)
-            if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor already closing fast
-                brake = cache.closing(reps[1], config.residual_neighbor_horizon)
-                setpoint[..., :2] = np.where(brake[..., None], 0.0, setpoint[..., :2])
+            if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor closing fast
+                setpoint[cache.closing(reps[1], config.residual_neighbor_horizon), :2] = 0.0
         return (setpoint / _position_scale(config)[:3]).reshape(b * n, -1)
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:

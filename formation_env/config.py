@@ -82,8 +82,9 @@ class FormationConfig:
     # m, apf_residual with residual_safety: in that check a neighbour's contact radius grows by
     # this much, since it moves while the setpoint is flown (0: two quadrotor radii)
     residual_neighbor_margin: float = 0.0
-    # s, apf_residual with residual_safety: that check also counts each sensed neighbour where it
-    # will be this much later at the present relative velocity (0: only where it is)
+    # s, apf_residual with residual_safety: a quadrotor that would touch a sensed neighbour closing
+    # in (its contact radius with the margin above) within this time at their present relative
+    # velocity is held where it is, its setpoint in the plane its own position (0: never held)
     residual_neighbor_horizon: float = 0.0
     residual_base: str = "apf"  # apf_residual: the setpoint corrected, one of RESIDUAL_BASES
     residual_gate: str = "search"  # apf_residual: where the correction acts, one of RESIDUAL_GATES
