@@ -58,17 +58,24 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
 
     # The same action, observation and residual settings as the recipe's run (25.8M transitions,
-    # docs/training.md), which the randomised one took; the shipped model is its second
-    # fine-tune (from the first's 15.4M, with V formations and twelve quadrotors beside the
-    # traps). Both fine-tunes' base senses four obstacles and trains with the clearance shield,
-    # which the randomised model got after training (its run-time settings).
+    # docs/training.md), which the randomised one took; the shipped model is its third fine-tune
+    # (from the second's 12.6M, which started from the first's 15.4M; V formations and twelve
+    # quadrotors beside the traps). Its base senses four obstacles, and it trains with the wider
+    # clearance shield, the neighbour margin and the hold, which the randomised model does not
+    # (its clearance shield of 0.1 m is a run-time setting).
     def as_trained(m):
         return {k: v for k, v in m["env"].items() if k not in NOT_CARRIED and k not in m.get("run_time_settings", {})}
 
-    fine_tune = {"residual_base_obstacles": 4, "residual_clearance": 0.1}
-    assert shipped["init_from"]["timesteps"] == 15_384_768
+    fine_tune = {
+        "residual_base_obstacles": 4,
+        "residual_clearance": 0.15,
+        "residual_neighbor_margin": 0.2,
+        "residual_neighbor_horizon": 0.45,
+    }
+    assert shipped["init_from"]["timesteps"] == 12_597_480
     assert shipped["mix"] == [["v_forest", 8], ["forest_n12", 4]]
-    assert {k: shipped["env"][k] for k in fine_tune} == fine_tune
+    assert {k: shipped["env"][k] for k in fine_tune} == fine_tune == {k: shipped["config"][k] for k in fine_tune}
+    assert "run_time_settings" not in shipped  # every setting it flies, it trained with
     assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}
     # The fine-tune's learning rate, 1e-4, is a third of the recipe's.
     assert shipped["hyperparameters"]["learning_rate"] == 1e-4
@@ -77,19 +84,10 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert shipped["training_reward"] == {"effort": 0.3} and meta["training_reward"] == {"effort": 1.0}
 
 
-@pytest.mark.parametrize(
-    "model, setting",
-    [
-        (RANDOMISED_MODEL, "residual_clearance"),
-        (SHIPPED_MODEL, "residual_neighbor_margin"),
-        (SHIPPED_MODEL, "residual_neighbor_horizon"),
-    ],
-)
-def test_the_shipped_models_fly_with_the_settings_set_after_training(model, setting):
-    # The randomised model's clearance shield (0.1 m) and the shipped one's neighbour margin
-    # (0.2 m) and horizon (0.45 s) were chosen on validation seeds after training
+def test_the_randomised_model_flies_the_clearance_shield_set_after_training():
+    # Its clearance shield (0.1 m) was chosen on validation seeds after training
     # (docs/training.md): its env flies the value, its training config kept the one it trained with.
-    meta = load_meta(os.path.join(ROOT, model))
+    meta, setting = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), "residual_clearance"
     later = meta["run_time_settings"][setting]
     assert meta["env"][setting] == later["value"] > later["trained_with"] == 0.0
     assert meta["config"].get(setting, 0.0) == later["trained_with"]  # its training config
@@ -102,8 +100,9 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
 
     shipped = os.path.join(ROOT, model)
     meta = load_meta(shipped)
-    assert model != SHIPPED_MODEL or meta["config"]["residual_clearance"] == 0.1  # trained with it
-    assert config_for(shipped, "forest").residual_clearance == 0.1
+    clearance = 0.15 if model == SHIPPED_MODEL else 0.1
+    assert model != SHIPPED_MODEL or meta["config"]["residual_clearance"] == clearance  # trained with it
+    assert config_for(shipped, "forest").residual_clearance == clearance
     assert config_for(shipped, "forest", residual_clearance=0.0).residual_clearance == 0.0
     assert config_for(shipped, "funnel").residual_base_obstacles == meta["env"].get("residual_base_obstacles")
     margin = meta["env"].get("residual_neighbor_margin", 0.0)
