@@ -165,11 +165,9 @@ ROBUST_NOTE = (
     "`apf_residual` action (trained on the paper's airframe, exact sensing, still air); "
     "`ppo_apf_residual_randomised` is the recipe of the shipped policy's first stage trained on "
     "`train_traps_randomised` (the Crazyflie, realistic sensing, every vehicle drawn and the wind from still "
-    "air to strong), with the correction's cost (effort) 1.0 instead of 0.3. Both fly with the clearance "
-    "shield (their model JSONs; docs/training.md): the randomised policy with `residual_clearance` 0.1, set "
-    "after training; the shipped one with 0.15, the neighbour margin and horizon "
-    "(`residual_neighbor_margin` 0.2, `residual_neighbor_horizon` 0.45) and its base sensing the nearest four "
-    "obstacles (`residual_base_obstacles`), all of them as it was fine-tuned. The Crazyflie's cascade "
+    "air to strong), with the correction's cost (effort) 1.0 instead of 0.3. Each flies the residual "
+    "settings its model JSON records (docs/training.md): the shipped policy {shipped_settings}; the "
+    "randomised one {randomised_settings}. The Crazyflie's cascade "
     "is discrete "
     "(10 ms, its commands held; docs/control.md), its turbulence drawn every 0.1 s (linear in between; "
     "docs/physics.md) and its physics step Kutta's third-order method at 10 ms (docs/physics.md) since "
@@ -491,6 +489,34 @@ def trained_on(model: str) -> str:
     return named[0] if len(named) == 1 else f"{named[0]} with {' and '.join(named[1:])} beside it"
 
 
+# The residual settings a shipped model flies beyond its action's defaults, named in the notes.
+RESIDUAL_SETTINGS = (
+    "residual_clearance",
+    "residual_neighbor_margin",
+    "residual_neighbor_horizon",
+    "residual_base_obstacles",
+)
+
+
+def flown_with(model: str) -> str:
+    """The residual settings a saved model flies, from its JSON, each marked where it was set
+    after training (its ``run_time_settings``) rather than trained with."""
+    try:
+        meta = load_meta(model)
+    except FileNotFoundError:
+        return "with the settings of an unknown model"
+    later = meta.get("run_time_settings", {})
+    named = [
+        f"`{k}` {meta['env'][k]}" + (" (set after training)" if k in later else "")
+        for k in RESIDUAL_SETTINGS
+        if meta["env"].get(k)
+    ]
+    if not named:
+        return "with none of them"
+    trained = "" if later else ", all as it was trained"
+    return "with " + ", ".join(named) + trained
+
+
 PROG = "python -m baselines.reference_scores"
 
 
@@ -585,7 +611,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
             "command": command,
             "commit": commit,
             "results": compute_cells(robust, cells, args.robust_episodes, not args.no_progress),
-            "note": ROBUST_NOTE,
+            "note": ROBUST_NOTE.format(
+                shipped_settings=flown_with(SHIPPED_MODEL), randomised_settings=flown_with(RANDOMISED_MODEL)
+            ),
         }
     if "swarms" in args.sections:
         data["swarms"] = {

@@ -87,10 +87,10 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
 def test_the_randomised_model_flies_the_clearance_shield_set_after_training():
     # Its clearance shield (0.1 m) was chosen on validation seeds after training
     # (docs/training.md): its env flies the value, its training config kept the one it trained with.
-    meta, setting = load_meta(os.path.join(ROOT, RANDOMISED_MODEL)), "residual_clearance"
-    later = meta["run_time_settings"][setting]
-    assert meta["env"][setting] == later["value"] > later["trained_with"] == 0.0
-    assert meta["config"].get(setting, 0.0) == later["trained_with"]  # its training config
+    meta = load_meta(os.path.join(ROOT, RANDOMISED_MODEL))
+    later = meta["run_time_settings"]["residual_clearance"]
+    assert meta["env"]["residual_clearance"] == later["value"] > later["trained_with"] == 0.0
+    assert meta["config"].get("residual_clearance", 0.0) == later["trained_with"]  # its training config
     assert set(later) == {"value", "trained_with", "set_on", "why"} and "validation" in later["why"]
 
 
