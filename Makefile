@@ -76,7 +76,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/throughput.py
 
 reference: $(STAMP)
-	$(BIN)/python -m baselines.reference_scores --episodes 500 --out docs/reference_scores
+	$(BIN)/python -m baselines.reference_scores --episodes 500 --out docs/reference_scores --readme README.md
 
 docs: $(STAMP)
 	$(BIN)/python -m mkdocs serve

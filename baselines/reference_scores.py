@@ -8,11 +8,13 @@ of wind speed and sensing noise.
     python -m baselines.reference_scores --sections families,agents --family-episodes 64
     python -m baselines.reference_scores --sections robustness --robust-episodes 128
     python -m baselines.reference_scores --sections swarms --swarm-episodes 16
+    python -m baselines.reference_scores --table-only --readme README.md
 
 Writes ``OUT.json`` (every metric: mean, 95% interval, n; per section, scenario and policy) and
 ``OUT.md`` (the tables), with the commit and the command of each section. ``--sections`` picks
 what is computed (``suite``, ``families``, ``agents``, ``robustness``, ``swarms``); the others are kept from an existing
-``OUT.json``. Episodes use the evaluation seeds (``EVAL_SEED_BASE`` = 10,000 on); the baselines
+``OUT.json``. ``--readme`` makes a README's suite table from the suite's scores too (``--table-only``:
+from ``OUT.json``, running nothing). Episodes use the evaluation seeds (``EVAL_SEED_BASE`` = 10,000 on); the baselines
 fly each scenario's own settings, a saved model its own (``model.json``).
 """
 
@@ -517,6 +519,60 @@ def flown_with(model: str) -> str:
     return "with " + ", ".join(named) + trained
 
 
+# The README's suite table, between these two lines, is made from the suite's scores (--readme).
+README_BEGIN = "<!-- the suite table: python -m baselines.reference_scores --table-only --readme README.md -->"
+README_END = "<!-- end of the suite table -->"
+# Its columns: (heading, policy, metric, with the 95% interval).
+README_COLUMNS = (
+    ("APF + PD success", "apf", "success", True),
+    ("policy success", SHIPPED_MODEL, "success", True),
+    ("APF + PD collided", "apf", "agents_collided", True),
+    ("policy collided", SHIPPED_MODEL, "agents_collided", True),
+    ("line of sight success", "apf_los", "success", True),
+    ("line of sight collided", "apf_los", "agents_collided", True),
+    ("PD only success", "pd", "success", False),
+    ("random success", "random", "success", False),
+)
+
+
+def _readme_cell(s: dict[str, float], interval: bool) -> str:
+    """Two decimals, an interval only where it is not a single value (so 0.00 for a metric that
+    never moved) and no ``-0.00``."""
+    f = lambda v: f"{0.0 if abs(v) < 0.005 else v:.2f}"
+    mean, low, high = f(s["mean"]), f(s["low"]), f(s["high"])
+    return mean if not interval or low == high else f"{mean} [{low}, {high}]"
+
+
+def readme_table(results: dict[str, Any]) -> list[str]:
+    """The README's suite table (its lines) from the suite's ``results`` (OUT.json's), one row per
+    scenario in their order; a ValueError names a policy the table needs and the results lack."""
+    lines = [
+        "| scenario | " + " | ".join(c[0] for c in README_COLUMNS) + " |",
+        "|---|" + "---|" * len(README_COLUMNS),
+    ]
+    for scen, by_policy in results.items():
+        missing = sorted({pol for _, pol, _, _ in README_COLUMNS} - set(by_policy))
+        if missing:
+            raise ValueError(f"the README's suite table needs {missing} on {scen!r}; the scores have {list(by_policy)}")
+        cells = [_readme_cell(by_policy[pol][metric], iv) for _, pol, metric, iv in README_COLUMNS]
+        lines.append(f"| {scen} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def with_readme_table(readme: str, results: dict[str, Any], name: str = "README.md") -> str:
+    """``readme`` (its text) with the suite table between README_BEGIN and README_END made again
+    from ``results``; a ValueError, naming ``name``, if the two lines are not there once each, in order."""
+    lines = readme.split("\n")
+    counts = [lines.count(m) for m in (README_BEGIN, README_END)]
+    if counts != [1, 1] or lines.index(README_BEGIN) > lines.index(README_END):
+        raise ValueError(
+            f"{name}: needs the line {README_BEGIN!r} once, then {README_END!r} once, around the suite table "
+            f"(found {counts[0]} and {counts[1]})"
+        )
+    begin, end = lines.index(README_BEGIN), lines.index(README_END)
+    return "\n".join(lines[: begin + 1] + readme_table(results) + lines[end:])
+
+
 PROG = "python -m baselines.reference_scores"
 
 
@@ -568,8 +624,19 @@ def _main(argv: Sequence[str] | None = None) -> int:
         "--family-episodes", type=cli.positive_int, default=64, help="episodes per cell of families and agents"
     )
     ap.add_argument("--swarm-episodes", type=cli.positive_int, default=16, help="episodes per cell of swarms")
+    ap.add_argument(
+        "--readme",
+        type=_readme_file,
+        help="also make the suite table of this README (between its marker lines) from the suite's scores",
+    )
+    ap.add_argument("--table-only", action="store_true", help="run nothing: make --readme's suite table from OUT.json")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    if args.readme:
+        with open(args.readme) as f:
+            with_readme_table(f.read(), {}, args.readme)  # its marker lines, checked before any run
+    if args.table_only:
+        return _table_only(ap, args.out + ".json", args.readme)
     policies, scenarios = args.policies, args.scenarios
     command = ("python -m baselines.reference_scores " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
     data: dict[str, Any] = {}
@@ -629,6 +696,35 @@ def _main(argv: Sequence[str] | None = None) -> int:
     cli.atomic_write(args.out + ".md", markdown(data))
     print(markdown(data))
     print(f"wrote {args.out}.json and {args.out}.md")
+    if args.readme:
+        write_readme_table(args.readme, data["results"])
+    return 0
+
+
+def _readme_file(text: str) -> str:
+    """``--readme``: a file that exists, to be written again."""
+    cli.output_file(text)
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"no such file {text!r}")
+    return text
+
+
+def write_readme_table(path: str, results: dict[str, Any]) -> None:
+    with open(path) as f:
+        cli.atomic_write(path, with_readme_table(f.read(), results, path))
+    print(f"wrote the suite table of {path}")
+
+
+def _table_only(ap: argparse.ArgumentParser, scores: str, readme: str | None) -> int:
+    if not readme:
+        ap.error("--table-only makes the table of --readme PATH, which is not given")
+    if not os.path.isfile(scores):
+        ap.error(f"--table-only reads the suite's scores from {scores}, which does not exist (see --out)")
+    with open(scores) as f:
+        data = json.load(f)
+    if "results" not in data:
+        ap.error(f"--table-only: {scores} has no suite scores ('results')")
+    write_readme_table(readme, data["results"])
     return 0
 
 
