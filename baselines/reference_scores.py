@@ -497,6 +497,7 @@ RESIDUAL_SETTINGS = (
     "residual_neighbor_margin",
     "residual_neighbor_horizon",
     "residual_base_obstacles",
+    "residual_margin",
 )
 
 

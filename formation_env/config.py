@@ -91,6 +91,10 @@ class FormationConfig:
     # apf_residual: how many of the sensed obstacles, nearest first, the base setpoint's search
     # takes (None: all num_obstacles_observed); the clearance checks of residual_safety take all
     residual_base_obstacles: int | None = None
+    # m, apf_residual: the least surface clearance of an admissible AP in its base setpoint's search,
+    # and at the end of a corrected setpoint in residual_safety's check (None: apf.margin, the
+    # paper's 0.1); the line-of-sight and APF + PD baselines keep apf.margin
+    residual_margin: float | None = None
     # The vehicle's fields below, quad, gains, limits, sim_dt and control_dt, left at None take the
     # airframe's own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.01 s);
     # a mapping replaces those fields of the airframe's own; a value given is flown as given.
@@ -314,6 +318,8 @@ def _check_fields(c: FormationConfig) -> None:
                 what=f"in [0, {m}] (at most num_obstacles_observed; an integer or None)",
             ),
         )  # fmt: skip
+    if c.residual_margin is not None:
+        put("residual_margin", V.non_negative("residual_margin", c.residual_margin, c.sensing_radius))
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
     # residual_safety's own settings, each bounded by what it measures against
     shield = {

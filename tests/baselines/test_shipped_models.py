@@ -75,7 +75,17 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert shipped["init_from"]["timesteps"] == 12_597_480
     assert shipped["mix"] == [["v_forest", 8], ["forest_n12", 4]]
     assert {k: shipped["env"][k] for k in fine_tune} == fine_tune == {k: shipped["config"][k] for k in fine_tune}
-    assert "run_time_settings" not in shipped  # every setting it flies, it trained with
+    # Every setting it flies it trained with, but the margin of its base's search and of the
+    # shield's end check, set after training (None: the APF's 0.1 m).
+    later = shipped["run_time_settings"]
+    assert set(later) == {"residual_margin"} and set(later["residual_margin"]) == {
+        "value",
+        "trained_with",
+        "set_on",
+        "why",
+    }
+    assert shipped["env"]["residual_margin"] == later["residual_margin"]["value"] == 0.11
+    assert later["residual_margin"]["trained_with"] is None and shipped["config"].get("residual_margin") is None
     assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}
     # The fine-tune's learning rate, 1e-4, is a third of the recipe's.
     assert shipped["hyperparameters"]["learning_rate"] == 1e-4
@@ -109,6 +119,9 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
     assert (
         config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
     )
+    flown = config_for(shipped, "forest_packed")
+    assert flown.residual_margin == (0.11 if model == SHIPPED_MODEL else None) and flown.apf.margin == 0.1
+    assert config_for(shipped, "forest_packed", residual_margin=None).residual_margin is None
     horizon = meta["env"].get("residual_neighbor_horizon", 0.0)
     assert (
         config_for(shipped, "l_shapes").residual_neighbor_horizon

@@ -195,3 +195,55 @@ def test_the_neighbour_horizon_holds_a_quadrotor_closing_on_a_neighbour():
     np.testing.assert_allclose(out[0.2, -2.0], [0.5, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(out[0.5, -2.0], [0.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(out[0.5, 2.0], [0.5, 0.0, 0.0], atol=1e-12)
+
+
+def test_the_residual_margin_is_the_shields_least_end_clearance():
+    from formation_env.actions import APFResidualAction, ResidualCache
+    from formation_env.scenarios import make_config
+
+    action = APFResidualAction()
+    cache = ResidualCache(
+        _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0]]]]), np.full((1, 1, 1), 0.45),
+        np.ones((1, 1, 1), bool), np.zeros((1, 1, 0, 2)),
+    )  # fmt: skip
+    out = {}
+    for m in (None, 0.1, 0.12):
+        cfg = make_config("paper_obstacle", action_type="apf_residual", residual_margin=m)
+        push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])  # the correction to 0.44 m ahead
+        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
+        out[m] = action.kernel_actions(push, cache, cfg)[0] * scale
+    # It ends 0.11 m clear: admissible at the APF's 0.1 m (the default, None) and at 0.1; at 0.12
+    # the base (0.35 m clear) is kept.
+    np.testing.assert_allclose(out[None], [0.44, 0.0, 0.0], atol=1e-12)
+    assert np.array_equal(out[0.1], out[None])
+    np.testing.assert_allclose(out[0.12], [0.2, 0.0, 0.0], atol=1e-12)
+
+
+def test_the_residual_margin_is_the_base_searchs_margin_and_no_other():
+    from formation_env import observations as O
+    from formation_env.guidance import residual_apf, residual_guidance
+    from formation_env.scenarios import make_config
+
+    kw = dict(action_type="apf_residual", residual_base="apf_los", num_neighbors=1, num_obstacles_observed=1)
+    default = make_config("paper_obstacle", **kw)
+    assert residual_apf(default) is default.apf  # unset: the APF's own, the same object
+    layout = default.observation_layout
+    rng = np.random.default_rng(11)
+    obs = np.zeros((200, layout.dim), dtype=np.float32)
+    obs[:, O.SLOT_ERROR] = [1.5, 0.0, 0.0]  # the slot ahead, a tree somewhere between
+    ob = layout.obstacle_slice.start
+    obs[:, ob : ob + 2] = rng.uniform([0.2, -0.8], [1.4, 0.8], (200, 2))
+    obs[:, ob + 2 : ob + 4] = [0.3, 1.0]
+    bases = {}
+    for m in (0.1, 0.3):
+        cfg = make_config("paper_obstacle", residual_margin=m, **kw)
+        assert residual_apf(cfg).margin == m and cfg.apf.margin == 0.1  # the baselines' APF is unchanged
+        bases[m], _ = residual_guidance(obs, layout, cfg)
+        same = residual_guidance(obs, layout, make_config("paper_obstacle", apf={"margin": m}, **kw))[0]
+        assert np.array_equal(bases[m], same)  # exactly the search with that margin
+    assert np.array_equal(bases[0.1], residual_guidance(obs, layout, default)[0])
+    moved = np.any(bases[0.3] != bases[0.1], axis=-1)
+    assert 10 < moved.sum() < 200  # the wider margin moves the setpoints near the tree only
+    centre = obs[moved, ob : ob + 2].astype(np.float64)
+    clear = {m: np.linalg.norm(sp[moved, :2] - centre, axis=-1) - 0.45 for m, sp in bases.items()}
+    assert clear[0.3].mean() > clear[0.1].mean() + 0.1, (clear[0.3].mean(), clear[0.1].mean())
