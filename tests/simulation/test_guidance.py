@@ -100,21 +100,24 @@ def test_residual_clearance_keeps_a_correction_no_closer_than_it_or_the_base():
     assert np.array_equal(out[[0, 2]], base[[0, 2]])
 
 
-def test_the_residual_action_applies_the_configured_clearance():
+def _corrected_to_044(**settings):
+    """The setpoint the residual action flies for a correction from a base 0.2 m ahead (0.35 m
+    clear of the cylinder of :func:`_ahead`) to 0.44 m ahead (0.11 m clear), with ``settings``."""
     from formation_env.actions import APFResidualAction, ResidualCache
     from formation_env.scenarios import make_config
 
-    action = APFResidualAction()
     cache = ResidualCache(
         _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0]]]]), np.full((1, 1, 1), 0.45),
         np.ones((1, 1, 1), bool), np.zeros((1, 1, 0, 2)),
     )  # fmt: skip
-    out = {}
-    for c in (0.0, 0.15):
-        cfg = make_config("paper_obstacle", action_type="apf_residual", residual_clearance=c)
-        push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])  # the correction to 0.44 m ahead
-        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
-        out[c] = action.kernel_actions(push, cache, cfg)[0] * scale
+    cfg = make_config("paper_obstacle", action_type="apf_residual", **settings)
+    push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])
+    scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
+    return APFResidualAction().kernel_actions(push, cache, cfg)[0] * scale
+
+
+def test_the_residual_action_applies_the_configured_clearance():
+    out = {c: _corrected_to_044(residual_clearance=c) for c in (0.0, 0.15)}
     np.testing.assert_allclose(out[0.0], [0.44, 0.0, 0.0], atol=1e-12)  # 0.11 m clear: enough without it
     np.testing.assert_allclose(out[0.15], [0.2, 0.0, 0.0], atol=1e-12)  # the base, 0.35 m clear, kept
 
@@ -198,20 +201,7 @@ def test_the_neighbour_horizon_holds_a_quadrotor_closing_on_a_neighbour():
 
 
 def test_the_residual_margin_is_the_shields_least_end_clearance():
-    from formation_env.actions import APFResidualAction, ResidualCache
-    from formation_env.scenarios import make_config
-
-    action = APFResidualAction()
-    cache = ResidualCache(
-        _ahead([0.2])[None], np.ones((1, 1), bool), np.array([[[[1.0, 0.0]]]]), np.full((1, 1, 1), 0.45),
-        np.ones((1, 1, 1), bool), np.zeros((1, 1, 0, 2)),
-    )  # fmt: skip
-    out = {}
-    for m in (None, 0.1, 0.12):
-        cfg = make_config("paper_obstacle", action_type="apf_residual", residual_margin=m)
-        push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])  # the correction to 0.44 m ahead
-        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
-        out[m] = action.kernel_actions(push, cache, cfg)[0] * scale
+    out = {m: _corrected_to_044(residual_margin=m) for m in (None, 0.1, 0.12)}
     # It ends 0.11 m clear: admissible at the APF's 0.1 m (the default, None) and at 0.1; at 0.12
     # the base (0.35 m clear) is kept.
     np.testing.assert_allclose(out[None], [0.44, 0.0, 0.0], atol=1e-12)
