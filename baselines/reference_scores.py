@@ -565,12 +565,11 @@ def with_readme_table(readme: str, results: dict[str, Any], name: str = "README.
     from ``results``; a ValueError, naming ``name``, if the two lines are not there once each, in order."""
     lines = readme.split("\n")
     counts = [lines.count(m) for m in (README_BEGIN, README_END)]
-    if counts != [1, 1] or lines.index(README_BEGIN) > lines.index(README_END):
+    if counts != [1, 1] or (begin := lines.index(README_BEGIN)) > (end := lines.index(README_END)):
         raise ValueError(
             f"{name}: needs the line {README_BEGIN!r} once, then {README_END!r} once, around the suite table "
             f"(found {counts[0]} and {counts[1]})"
         )
-    begin, end = lines.index(README_BEGIN), lines.index(README_END)
     return "\n".join(lines[: begin + 1] + readme_table(results) + lines[end:])
 
 

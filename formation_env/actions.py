@@ -34,7 +34,7 @@ from formation_env import observations as O
 from formation_env.airframes import mixer, rotor_command
 from formation_env.control import pd_control
 from formation_env.dynamics import ATT, RATES, STATE_DIM, VEL, Z
-from formation_env.guidance import repulsors, residual_apf, residual_guidance, safe_setpoint
+from formation_env.guidance import repulsors, residual_guidance, safe_setpoint
 from formation_env.kernels.records import POSITION, ROTOR_SPEED, THRUST_TORQUE, Command
 from formation_env.observations import ObservationLayout
 
@@ -277,7 +277,7 @@ class APFResidualAction(ActionType):
         if config.residual_safety:
             reps = cache.shield_repulsors(config)
             setpoint = safe_setpoint(
-                reps, residual_apf(config), setpoint, cache.base, clearance=config.residual_clearance
+                reps, config.residual_apf, setpoint, cache.base, clearance=config.residual_clearance
             )
             if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor closing fast
                 setpoint[cache.closing(reps[1], config.residual_neighbor_horizon), :2] = 0.0

@@ -164,6 +164,12 @@ class FormationConfig:
         return min(self.num_agents - 1, 6) if self.num_neighbors is None else int(self.num_neighbors)
 
     @functools.cached_property
+    def residual_apf(self) -> APFParams:
+        """``apf_residual``'s APF parameters: ``apf`` with ``residual_margin`` as the least
+        clearance of an admissible AP where that is set (the same object where it is not)."""
+        return self.apf if self.residual_margin is None else dataclasses.replace(self.apf, margin=self.residual_margin)
+
+    @functools.cached_property
     def observation_layout(self) -> ObservationLayout:
         """Where each quantity sits in an agent's observation (guidance entries for apf_residual)."""
         return ObservationLayout(

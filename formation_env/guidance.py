@@ -7,7 +7,6 @@ Everything is relative to the observing quadrotor and batch-first: ``obs`` (...,
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
@@ -174,19 +173,6 @@ def line_of_sight(
     return out.reshape(lead + (3,))
 
 
-def residual_apf(config) -> APFParams:
-    """``apf_residual``'s APF parameters: ``config.apf`` with ``config.residual_margin`` as the
-    least clearance of an admissible AP where that is set (``config``: a FormationConfig)."""
-    if config.residual_margin is None:
-        return config.apf
-    return _with_margin(config.apf, config.residual_margin)
-
-
-@functools.lru_cache(maxsize=16)  # once per config, not at every step
-def _with_margin(params: APFParams, margin: float) -> APFParams:
-    return dataclasses.replace(params, margin=margin)
-
-
 def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: Repulsors | None = None):
     """``apf_residual``: the setpoint an action corrects (..., 3), relative to the quadrotor
     (``config.residual_base``: the APF + PD one, or it kept to a line of sight), and whether the
@@ -202,7 +188,7 @@ def residual_guidance(obs: NDArray, layout: ObservationLayout, config, reps: Rep
         mask[..., layout.num_neighbors + config.residual_base_obstacles :] = False
         reps = (rep, radii, mask)
     base, near = apf_setpoint(
-        obs, layout, config.quad_radius, residual_apf(config), lead, True, reps, los=config.residual_base == "apf_los"
+        obs, layout, config.quad_radius, config.residual_apf, lead, True, reps, los=config.residual_base == "apf_los"
     )
     if config.residual_gate == "diverted":  # the search picks the target itself exactly when it keeps the course
         near = near & np.any(base[..., :2] != led_target(obs, lead)[..., :2], axis=-1)

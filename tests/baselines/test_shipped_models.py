@@ -78,12 +78,8 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     # Every setting it flies it trained with, but the margin of its base's search and of the
     # shield's end check, set after training (None: the APF's 0.1 m).
     later = shipped["run_time_settings"]
-    assert set(later) == {"residual_margin"} and set(later["residual_margin"]) == {
-        "value",
-        "trained_with",
-        "set_on",
-        "why",
-    }
+    assert set(later) == {"residual_margin"}
+    assert set(later["residual_margin"]) == {"value", "trained_with", "set_on", "why"}
     assert shipped["env"]["residual_margin"] == later["residual_margin"]["value"] == 0.11
     assert later["residual_margin"]["trained_with"] is None and shipped["config"].get("residual_margin") is None
     assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}

@@ -211,12 +211,12 @@ def test_the_residual_margin_is_the_shields_least_end_clearance():
 
 def test_the_residual_margin_is_the_base_searchs_margin_and_no_other():
     from formation_env import observations as O
-    from formation_env.guidance import residual_apf, residual_guidance
+    from formation_env.guidance import residual_guidance
     from formation_env.scenarios import make_config
 
     kw = dict(action_type="apf_residual", residual_base="apf_los", num_neighbors=1, num_obstacles_observed=1)
     default = make_config("paper_obstacle", **kw)
-    assert residual_apf(default) is default.apf  # unset: the APF's own, the same object
+    assert default.residual_apf is default.apf  # unset: the APF's own, the same object
     layout = default.observation_layout
     rng = np.random.default_rng(11)
     obs = np.zeros((200, layout.dim), dtype=np.float32)
@@ -227,7 +227,7 @@ def test_the_residual_margin_is_the_base_searchs_margin_and_no_other():
     bases = {}
     for m in (0.1, 0.3):
         cfg = make_config("paper_obstacle", residual_margin=m, **kw)
-        assert residual_apf(cfg).margin == m and cfg.apf.margin == 0.1  # the baselines' APF is unchanged
+        assert cfg.residual_apf.margin == m and cfg.apf.margin == 0.1  # the baselines' APF is unchanged
         bases[m], _ = residual_guidance(obs, layout, cfg)
         same = residual_guidance(obs, layout, make_config("paper_obstacle", apf={"margin": m}, **kw))[0]
         assert np.array_equal(bases[m], same)  # exactly the search with that margin
