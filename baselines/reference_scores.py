@@ -636,6 +636,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         with open(args.readme) as f:
             with_readme_table(f.read(), {}, args.readme)  # its marker lines, checked before any run
     if args.table_only:
+        _refuse_run_options(ap, args)
         return _table_only(ap, args.out + ".json", args.readme)
     policies, scenarios = args.policies, args.scenarios
     command = ("python -m baselines.reference_scores " + " ".join(sys.argv[1:] if argv is None else argv)).strip()
@@ -713,6 +714,26 @@ def write_readme_table(path: str, results: dict[str, Any]) -> None:
     with open(path) as f:
         cli.atomic_write(path, with_readme_table(f.read(), results, path))
     print(f"wrote the suite table of {path}")
+
+
+# What --table-only has no use for: it runs nothing, so giving one of these is a mistake to name.
+RUN_OPTIONS = (
+    "episodes",
+    "policies",
+    "scenarios",
+    "sections",
+    "robust_episodes",
+    "family_episodes",
+    "swarm_episodes",
+    "no_progress",
+)
+
+
+def _refuse_run_options(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    defaults = vars(ap.parse_args([]))
+    given = ["--" + dest.replace("_", "-") for dest in RUN_OPTIONS if getattr(args, dest) != defaults[dest]]
+    if given:
+        ap.error(f"--table-only runs nothing, so {', '.join(given)} would have no effect; leave them out")
 
 
 def _table_only(ap: argparse.ArgumentParser, scores: str, readme: str | None) -> int:

@@ -100,6 +100,14 @@ def test_table_only_arguments_are_checked(tmp_path, capsys):
             ["--table-only", "--readme", str(readme), "--out", str(tmp_path / "empty")],
             "has no suite scores ('results')",
         ),
+        (
+            ["--table-only", "--readme", str(readme), "--episodes", "5", "--no-progress"],
+            "--table-only runs nothing, so --episodes, --no-progress would have no effect; leave them out",
+        ),
+        (
+            ["--table-only", "--readme", str(readme), "--sections", "suite"],
+            "so --sections would have no effect",
+        ),
     ]
     for args, match in cases:
         with pytest.raises(SystemExit) as info:
