@@ -152,11 +152,9 @@ def test_the_suite_section_says_where_the_shipped_policy_clearly_loses():
 
 
 def test_the_robustness_note_names_the_settings_each_model_flies(tmp_path, shipped_model):
-    # From the model JSON: the shipped model trained with every setting it flies but its margin;
-    # a value set after training (run_time_settings) is marked as such.
-    assert refs.flown_with(shipped_model).endswith(
-        "`residual_base_obstacles` 4, `residual_margin` 0.11 (set after training)"
-    )
+    # From the model JSON: the shipped model trained with every setting it flies; a value set
+    # after training (run_time_settings) is marked as such.
+    assert refs.flown_with(shipped_model).endswith("`residual_base_obstacles` 4, `residual_margin` 0.12, all as it was trained")
     assert "`residual_clearance` 0.15" in refs.flown_with(shipped_model)
     randomised = os.path.join(os.path.dirname(shipped_model), os.path.basename(refs.RANDOMISED_MODEL))
     assert refs.flown_with(randomised) == "with `residual_clearance` 0.1 (set after training)"

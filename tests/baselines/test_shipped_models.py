@@ -58,11 +58,11 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert meta["scenario"] == "train_traps_randomised" and meta["algo"] == "ppo"
 
     # The same action, observation and residual settings as the recipe's run (25.8M transitions,
-    # docs/training.md), which the randomised one took; the shipped model is its third fine-tune
-    # (from the second's 12.6M, which started from the first's 15.4M; V formations and twelve
-    # quadrotors beside the traps). Its base senses four obstacles, and it trains with the wider
-    # clearance shield, the neighbour margin and the hold, which the randomised model does not
-    # (its clearance shield of 0.1 m is a run-time setting).
+    # docs/training.md), which the randomised one took; the shipped model is its fourth fine-tune
+    # (from the third's 7.4M, which started from the second's 12.6M; V formations, twelve
+    # quadrotors and funnels beside the traps). Its base senses four obstacles, and it trains with
+    # the wider clearance shield, the neighbour margin, the hold and the wider margin of its base's
+    # search, which the randomised model does not (its clearance shield of 0.1 m is a run-time setting).
     def as_trained(m):
         return {k: v for k, v in m["env"].items() if k not in NOT_CARRIED and k not in m.get("run_time_settings", {})}
 
@@ -71,17 +71,13 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
         "residual_clearance": 0.15,
         "residual_neighbor_margin": 0.2,
         "residual_neighbor_horizon": 0.45,
+        "residual_margin": 0.12,
     }
-    assert shipped["init_from"]["timesteps"] == 12_597_480
-    assert shipped["mix"] == [["v_forest", 8], ["forest_n12", 4]]
+    assert shipped["init_from"]["timesteps"] == 7_371_000
+    assert shipped["mix"] == [["v_forest", 8], ["forest_n12", 4], ["funnel", 4]]
     assert {k: shipped["env"][k] for k in fine_tune} == fine_tune == {k: shipped["config"][k] for k in fine_tune}
-    # Every setting it flies it trained with, but the margin of its base's search and of the
-    # shield's end check, set after training (None: the APF's 0.1 m).
-    later = shipped["run_time_settings"]
-    assert set(later) == {"residual_margin"}
-    assert set(later["residual_margin"]) == {"value", "trained_with", "set_on", "why"}
-    assert shipped["env"]["residual_margin"] == later["residual_margin"]["value"] == 0.11
-    assert later["residual_margin"]["trained_with"] is None and shipped["config"].get("residual_margin") is None
+    # Every setting it flies it trained with: nothing was set after training.
+    assert "run_time_settings" not in shipped
     assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}
     # The fine-tune's learning rate, 1e-4, is a third of the recipe's.
     assert shipped["hyperparameters"]["learning_rate"] == 1e-4
@@ -116,7 +112,7 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
         config_for(shipped, "forest_6").residual_neighbor_margin == margin == (0.2 if model == SHIPPED_MODEL else 0.0)
     )
     flown = config_for(shipped, "forest_packed")
-    assert flown.residual_margin == (0.11 if model == SHIPPED_MODEL else None) and flown.apf.margin == 0.1
+    assert flown.residual_margin == (0.12 if model == SHIPPED_MODEL else None) and flown.apf.margin == 0.1
     assert config_for(shipped, "forest_packed", residual_margin=None).residual_margin is None
     horizon = meta["env"].get("residual_neighbor_horizon", 0.0)
     assert (
