@@ -75,8 +75,7 @@ GENERAL_METRICS = (
 )
 BASELINES = ("apf", "apf_los")
 NOTES = {
-    "families": "The shipped policy was trained on {trained_on}, as its model JSON records; none of these families was in "
-    "its training.",
+    "families": "The shipped policy was trained on {trained_on}, as its model JSON records; {families}.",
     "agents": "The shipped policy was trained on {trained_on}, as its model JSON records; it flies the other agent counts "
     "zero-shot.",
 }
@@ -482,13 +481,38 @@ def _where_it_loses(lost: list[tuple[str, str]]) -> list[str]:
 def trained_on(model: str) -> str:
     """What a saved model was trained on, from its JSON: its scenario and the formations trained
     beside it (``--mix``), each with its number of quadrotors."""
-    try:
-        meta = load_meta(model)
-        parts = [meta["scenario"]] + [scen for scen, _ in meta.get("mix") or []]
-    except (FileNotFoundError, KeyError):
+    parts = trained_formations(model)
+    if not parts:
         return "an unknown scenario"
     named = [f"`{scen}` ({make_config(scen).num_agents} quadrotors)" for scen in parts]
-    return named[0] if len(named) == 1 else f"{named[0]} with {' and '.join(named[1:])} beside it"
+    if len(named) == 1:
+        return named[0]
+    beside = named[1] if len(named) == 2 else f"{', '.join(named[1:-1])} and {named[-1]}"
+    return f"{named[0]} with {beside} beside it"
+
+
+def trained_formations(model: str) -> list[str]:
+    """The scenarios a saved model was trained on (its scenario, then its ``--mix``), from its JSON."""
+    try:
+        meta = load_meta(model)
+        return [meta["scenario"]] + [scen for scen, _ in meta.get("mix") or []]
+    except (FileNotFoundError, KeyError):
+        return []
+
+
+def held_out_families(model: str) -> str:
+    """Which of the families a saved model saw in training, for the families section's note: a family
+    trained on is not held out, and the reader must be told which it is."""
+    seen = [scen for scen in FAMILIES if scen in trained_formations(model)]
+    if not seen:
+        return "none of these families was in its training"
+    named = " and ".join(f"`{scen}`" for scen in seen)
+    return f"of these families, {named} {'was' if len(seen) == 1 else 'were'} in its training, and the others were not"
+
+
+def section_note(key: str, model: str) -> str:
+    """The note of the families or the agents section for ``model``."""
+    return NOTES[key].format(trained_on=trained_on(model), families=held_out_families(model))
 
 
 # The residual settings a shipped model flies beyond its action's defaults, named in the notes.
@@ -668,7 +692,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
                 "commit": commit,
                 "results": compute(general, scens, args.family_episodes, not args.no_progress),
             }
-            data[key]["note"] = NOTES[key].format(trained_on=shipped_training)
+            data[key]["note"] = section_note(key, SHIPPED_MODEL)
     if "robustness" in args.sections:
         cells = robust_cells()
         robust = general + [RANDOMISED_MODEL]

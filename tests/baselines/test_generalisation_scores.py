@@ -118,9 +118,27 @@ def test_the_notes_name_every_formation_a_model_trained_on(tmp_path, shipped_mod
     assert refs.trained_on(alone) == "`forest_dense` (3 quadrotors)"
     mixed = copy_model(shipped_model, tmp_path / "mixed.zip", scenario="train_traps", mix=[["forest_n24", 2]])
     assert refs.trained_on(mixed) == "`train_traps` (3 quadrotors) with `forest_n24` (24 quadrotors) beside it"
+    three = copy_model(shipped_model, tmp_path / "three.zip", mix=[["v_forest", 8], ["forest_n12", 4], ["funnel", 4]])
+    assert refs.trained_on(three).endswith(
+        "with `v_forest` (5 quadrotors), `forest_n12` (12 quadrotors) and `funnel` (3 quadrotors) beside it"
+    )
     note = refs.NOTES["agents"].format(trained_on=refs.trained_on(mixed))
     assert "`forest_n24` (24 quadrotors)" in note and "zero-shot" in note
     assert refs.trained_on(str(tmp_path / "nowhere.zip")) == "an unknown scenario"
+
+
+def test_the_families_note_names_the_families_a_model_trained_on(tmp_path, shipped_model, copy_model):
+    # A family in the model's mix is not held out: the note says which it is.
+    none = copy_model(shipped_model, tmp_path / "none.zip", scenario="train_traps", mix=[["v_forest", 8]])
+    assert refs.section_note("families", none).endswith("; none of these families was in its training.")
+    one = copy_model(shipped_model, tmp_path / "one.zip", scenario="train_traps", mix=[["funnel", 4]])
+    assert refs.section_note("families", one).endswith(
+        "; of these families, `funnel` was in its training, and the others were not."
+    )
+    two = copy_model(shipped_model, tmp_path / "two.zip", scenario="slalom", mix=[["funnel", 4], ["forest_n12", 4]])
+    note = refs.section_note("families", two)
+    assert "`funnel` and `slalom` were in its training" in note and "`forest_n12` (12 quadrotors)" in note
+    assert "funnel" in refs.FAMILIES and "slalom" in refs.FAMILIES and "forest_n12" not in refs.FAMILIES
 
 
 def test_the_suite_section_says_where_the_shipped_policy_clearly_loses():
@@ -154,7 +172,9 @@ def test_the_suite_section_says_where_the_shipped_policy_clearly_loses():
 def test_the_robustness_note_names_the_settings_each_model_flies(tmp_path, shipped_model):
     # From the model JSON: the shipped model trained with every setting it flies; a value set
     # after training (run_time_settings) is marked as such.
-    assert refs.flown_with(shipped_model).endswith("`residual_base_obstacles` 4, `residual_margin` 0.12, all as it was trained")
+    assert refs.flown_with(shipped_model).endswith(
+        "`residual_base_obstacles` 4, `residual_margin` 0.12, all as it was trained"
+    )
     assert "`residual_clearance` 0.15" in refs.flown_with(shipped_model)
     randomised = os.path.join(os.path.dirname(shipped_model), os.path.basename(refs.RANDOMISED_MODEL))
     assert refs.flown_with(randomised) == "with `residual_clearance` 0.1 (set after training)"
