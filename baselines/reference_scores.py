@@ -485,10 +485,12 @@ def trained_on(model: str) -> str:
     if not parts:
         return "an unknown scenario"
     named = [f"`{scen}` ({make_config(scen).num_agents} quadrotors)" for scen in parts]
-    if len(named) == 1:
-        return named[0]
-    beside = named[1] if len(named) == 2 else f"{', '.join(named[1:-1])} and {named[-1]}"
-    return f"{named[0]} with {beside} beside it"
+    return named[0] if len(named) == 1 else f"{named[0]} with {_listed(named[1:])} beside it"
+
+
+def _listed(names: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
 
 
 def trained_formations(model: str) -> list[str]:
@@ -503,11 +505,12 @@ def trained_formations(model: str) -> list[str]:
 def held_out_families(model: str) -> str:
     """Which of the families a saved model saw in training, for the families section's note: a family
     trained on is not held out, and the reader must be told which it is."""
-    seen = [scen for scen in FAMILIES if scen in trained_formations(model)]
+    trained = trained_formations(model)
+    seen = [f"`{scen}`" for scen in FAMILIES if scen in trained]
     if not seen:
         return "none of these families was in its training"
-    named = " and ".join(f"`{scen}`" for scen in seen)
-    return f"of these families, {named} {'was' if len(seen) == 1 else 'were'} in its training, and the others were not"
+    verb = "was" if len(seen) == 1 else "were"
+    return f"of these families, {_listed(seen)} {verb} in its training, and the others were not"
 
 
 def section_note(key: str, model: str) -> str:
