@@ -64,8 +64,11 @@ class ActionType:
         entries the action type owns and update ``cache`` for them (None: a look that changes
         nothing, as :meth:`formation_env.core.FormationCore.observe`)."""
 
-    def kernel_actions(self, actions: NDArray[np.float64], cache: Any, config: Any) -> NDArray[np.float64]:
-        """The checked actions (B, N, A), C-contiguous, as the kernel's per-agent inputs (B N, A')."""
+    def kernel_actions(
+        self, actions: NDArray[np.float64], cache: Any, config: Any, position: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The checked actions (B, N, A), C-contiguous, as the kernel's per-agent inputs (B N, A');
+        ``position`` (B, N, 2) is where the quadrotors are, in the plane."""
         b, n = actions.shape[:2]
         return actions.reshape(b * n, -1)
 
@@ -225,6 +228,19 @@ class ResidualCache:
         return np.any(self.present[..., :k] & (approach > 0.0) & (nearest < radii[..., :k]), axis=-1)
 
 
+def geofenced(
+    setpoint: NDArray[np.float64], base: NDArray[np.float64], position: NDArray[np.float64], bounds: Any, margin: float
+) -> NDArray[np.float64]:
+    """Corrected setpoints (..., 2) in the plane, relative to quadrotors at ``position`` (..., 2),
+    kept ``margin`` inside the x and y faces of ``bounds`` (a :class:`formation_env.world.Bounds`),
+    each coordinate no further out than the base setpoint ``base`` where that already lies beyond:
+    a quadrotor that leaves the volume does so on the base's setpoint, never on a correction. The
+    position is the one the kernel flies a position setpoint from (the vehicle's own)."""
+    box = bounds.as_array()[:2]
+    low, high = box[:, 0] + margin - position, box[:, 1] - margin - position
+    return np.clip(setpoint, np.minimum(low, base), np.maximum(high, base))
+
+
 def _residual_scale(config: Any) -> NDArray[np.float64]:
     rxy, rz = config.residual_range
     return np.array([rxy, rxy, rz])
@@ -268,10 +284,13 @@ class APFResidualAction(ActionType):
             velocity = layout.neighbors(obs)[..., O.NEIGHBOR_VELOCITY : O.NEIGHBOR_VELOCITY + 2]
             cache.store(envs, base, acts, reps, velocity)
 
-    def kernel_actions(self, actions: NDArray[np.float64], cache: ResidualCache, config: Any) -> NDArray[np.float64]:
+    def kernel_actions(
+        self, actions: NDArray[np.float64], cache: ResidualCache, config: Any, position: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """The base setpoint from the observation the agents just had, corrected where the gate
         is open, and kept to the APF's own admissibility with ``residual_safety`` (and to
-        ``residual_clearance``, with the neighbours as :meth:`ResidualCache.shield_repulsors` counts them)."""
+        ``residual_clearance``, with the neighbours as :meth:`ResidualCache.shield_repulsors` counts them),
+        and inside the flight volume with ``residual_geofence`` (:func:`geofenced`)."""
         b, n = actions.shape[:2]
         setpoint = cache.base + np.clip(actions, -1.0, 1.0) * _residual_scale(config) * cache.acts[..., None]
         if config.residual_safety:
@@ -281,6 +300,10 @@ class APFResidualAction(ActionType):
             )
             if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor closing fast
                 setpoint[cache.closing(reps[1], config.residual_neighbor_horizon), :2] = 0.0
+        if config.residual_geofence is not None:
+            setpoint[..., :2] = geofenced(
+                setpoint[..., :2], cache.base[..., :2], position, config.bounds, config.residual_geofence
+            )
         return (setpoint / _position_scale(config)[:3]).reshape(b * n, -1)
 
     def from_setpoint(self, setpoint: NDArray, obs: NDArray, config: Any) -> NDArray[np.float32]:

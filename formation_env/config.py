@@ -95,6 +95,10 @@ class FormationConfig:
     # and at the end of a corrected setpoint in residual_safety's check (None: apf.margin, the
     # paper's 0.1); the line-of-sight and APF + PD baselines keep apf.margin
     residual_margin: float | None = None
+    # m, apf_residual: a corrected setpoint is kept this far inside the flight volume's x and y
+    # faces (``bounds``), or no further out than the base setpoint where that already lies beyond:
+    # the correction alone never takes a quadrotor out of the volume (None: not kept)
+    residual_geofence: float | None = None
     # The vehicle's fields below, quad, gains, limits, sim_dt and control_dt, left at None take the
     # airframe's own (airframes.airframe_defaults: the paper's 0.02 s step, the Crazyflie's 0.01 s);
     # a mapping replaces those fields of the airframe's own; a value given is flown as given.
@@ -326,6 +330,8 @@ def _check_fields(c: FormationConfig) -> None:
         )  # fmt: skip
     if c.residual_margin is not None:
         put("residual_margin", V.non_negative("residual_margin", c.residual_margin, c.sensing_radius))
+    if c.residual_geofence is not None:
+        put("residual_geofence", V.non_negative("residual_geofence", c.residual_geofence))
     put("residual_safety", V.flag("residual_safety", c.residual_safety))
     # residual_safety's own settings, each bounded by what it measures against
     shield = {
@@ -465,6 +471,13 @@ def _check_consistency(c: FormationConfig) -> None:
     start = c.start_positions()
     if c.bounds is None:
         object.__setattr__(c, "bounds", derived_bounds(c, path, offsets[:, :2], start))
+    if c.residual_geofence is not None:
+        half = 0.5 * min(c.bounds.x[1] - c.bounds.x[0], c.bounds.y[1] - c.bounds.y[0])
+        if c.residual_geofence >= half:
+            raise ConfigError(
+                f"residual_geofence={c.residual_geofence} m leaves no room inside the bounds {c.bounds}; "
+                f"valid: a margin in [0, {half:g}) m, under half their narrower x or y extent"
+            )
     if c.altitude <= c.bounds.z[0] or c.altitude >= c.bounds.z[1]:
         raise ConfigError(f"altitude {c.altitude} m is outside the bounds' z range {c.bounds.z}")
     corners = start[:, None, :] + np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * c.start_noise

@@ -76,8 +76,9 @@ def test_randomised_model_is_the_shipped_recipe_on_the_randomised_scenario_with_
     assert shipped["init_from"]["timesteps"] == 7_371_000
     assert shipped["mix"] == [["v_forest", 8], ["forest_n12", 4], ["funnel", 4]]
     assert {k: shipped["env"][k] for k in fine_tune} == fine_tune == {k: shipped["config"][k] for k in fine_tune}
-    # Every setting it flies it trained with: nothing was set after training.
-    assert "run_time_settings" not in shipped
+    # Every setting it flies it trained with but the geofence of its correction, set after training.
+    assert set(shipped["run_time_settings"]) == {"residual_geofence"}
+    assert "residual_geofence" not in shipped["config"]
     assert as_trained(meta) == {k: v for k, v in as_trained(shipped).items() if k not in fine_tune}
     # The fine-tune's learning rate, 1e-4, is a third of the recipe's.
     assert shipped["hyperparameters"]["learning_rate"] == 1e-4
@@ -120,6 +121,20 @@ def test_the_shipped_models_carry_the_clearance_shield_to_every_evaluation(model
         == horizon
         == (0.45 if model == SHIPPED_MODEL else 0.0)
     )
+
+
+def test_the_shipped_model_flies_its_geofence_and_stays_in_the_volume_round_an_l():
+    """Validation seed 5084 of ``l_shapes``: an arm ends at the -y face, and without the geofence
+    of its correction the shipped policy takes a quadrotor round it and out of the volume."""
+    from baselines.evaluate import evaluate
+
+    shipped = os.path.join(ROOT, SHIPPED_MODEL)
+    later = load_meta(shipped)["run_time_settings"]["residual_geofence"]
+    assert later["value"] == 0.3 and later["trained_with"] is None and "validation" in later["why"]
+    flown = evaluate(shipped, "l_shapes", 1, seed=5084)["episodes"][0]
+    unfenced = evaluate(shipped, "l_shapes", 1, seed=5084, residual_geofence=None)["episodes"][0]
+    assert unfenced["crashes"] == 1 and unfenced["success"] == 0
+    assert flown["crashes"] == 0 and flown["agents_collided"] == 0
 
 
 def test_randomised_model_flies_the_randomised_crazyflie_without_nan():

@@ -109,6 +109,7 @@ VALUES = {
     "residual_gate": st.sampled_from(["search", "diverted", "always"]),
     "residual_base_obstacles": st.one_of(st.none(), count(-1, 9), JUNK),
     "residual_margin": st.one_of(st.none(), number(0.0, 0.5), JUNK),
+    "residual_geofence": st.one_of(st.none(), number(0.0, 8.0), JUNK),
     "sim_dt": st.one_of(st.sampled_from([0.005, 0.01, 0.02, 0.025, 0.05, 0.1]), number(0.001, 0.3)),
     "control_dt": st.one_of(st.none(), st.sampled_from([0.005, 0.01, 0.02]), number(0.001, 0.3)),
     "ctrl_dt": st.one_of(st.none(), st.sampled_from([0.02, 0.04, 0.05, 0.1, 0.2]), number(0.001, 1.0)),

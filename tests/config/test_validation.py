@@ -75,6 +75,13 @@ def test_start_noise_that_leaves_the_bounds_is_refused():
         ("residual_margin", 3.0, r"residual_margin must be a finite number in \[0, 2\], got 3.0"),
         ("residual_margin", "0.12", "residual_margin must be a finite number .*got '0.12' of type str"),
         ("residual_margin", float("nan"), r"residual_margin must be a finite number in \[0, 2\], got nan"),
+        ("residual_geofence", -0.3, r"residual_geofence must be a finite number in \[0, 1e\+06\], got -0.3"),
+        ("residual_geofence", "0.3", "residual_geofence must be a finite number .*got '0.3' of type str"),
+        (
+            "residual_geofence",
+            6.0,
+            r"residual_geofence=6.0 m leaves no room inside the bounds .*valid: a margin in \[0, 6\) m",
+        ),
         ("position_range", (2.0,), r"position_range must be two positive finite numbers \(xy, z\) in m"),
         ("obstacles", [(6, 3), (1, 9), (-3, 1)], r"obstacles must be an \(M, 3\) array .*got shape \(3, 2\)"),
         ("obstacles", [(6.0, 3.0, 0.3), (1.0, 9.0)], "obstacles must be .*rows of different lengths"),

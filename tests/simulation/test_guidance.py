@@ -1,10 +1,12 @@
 """Guidance from observations: the corrected setpoint kept clear (safe_setpoint) and the line of sight (not the paper's)."""
 
 import numpy as np
+import pytest
 
 from formation_env import apf
 
 P = apf.APFParams()
+ORIGIN = np.zeros((1, 1, 2))  # one quadrotor at the origin of the plane, well inside the volume
 
 
 def _one_obstacle_obs(rows: int, obstacle=(0.6, 0.25, 0.3)):
@@ -113,7 +115,7 @@ def _corrected_to_044(**settings):
     cfg = make_config("paper_obstacle", action_type="apf_residual", **settings)
     push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])
     scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
-    return APFResidualAction().kernel_actions(push, cache, cfg)[0] * scale
+    return APFResidualAction().kernel_actions(push, cache, cfg, ORIGIN)[0] * scale
 
 
 def test_the_residual_action_applies_the_configured_clearance():
@@ -143,7 +145,7 @@ def test_the_neighbour_margin_widens_the_neighbours_alone_in_the_residual_check(
             )  # fmt: skip
             push = np.array([[[0.24 / cfg.residual_range[0], 0.0, 0.0]]])  # the correction to 0.44 m ahead
             scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
-            out[m] = action.kernel_actions(push, cache, cfg)[0] * scale
+            out[m] = action.kernel_actions(push, cache, cfg, ORIGIN)[0] * scale
         np.testing.assert_allclose(out[0.0], [0.44, 0.0, 0.0], atol=1e-12)  # 0.11 m clear: admissible
         # With the margin a neighbour's surface is 0.06 m from the corrected setpoint, under the
         # APF's 0.1 m: the base is flown. An obstacle's is not widened.
@@ -193,7 +195,7 @@ def test_the_neighbour_horizon_holds_a_quadrotor_closing_on_a_neighbour():
         )
         scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
         cache = _closing_cache([1.0, 0.0], [velocity, 0.0])
-        out[horizon, velocity] = action.kernel_actions(np.zeros((1, 1, 3)), cache, cfg)[0] * scale
+        out[horizon, velocity] = action.kernel_actions(np.zeros((1, 1, 3)), cache, cfg, ORIGIN)[0] * scale
     np.testing.assert_allclose(out[0.0, -2.0], [0.5, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(out[0.2, -2.0], [0.5, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(out[0.5, -2.0], [0.0, 0.0, 0.0], atol=1e-12)
@@ -237,3 +239,54 @@ def test_the_residual_margin_is_the_base_searchs_margin_and_no_other():
     centre = obs[moved, ob : ob + 2].astype(np.float64)
     clear = {m: np.linalg.norm(sp[moved, :2] - centre, axis=-1) - 0.45 for m, sp in bases.items()}
     assert clear[0.3].mean() > clear[0.1].mean() + 0.1, (clear[0.3].mean(), clear[0.1].mean())
+
+
+def test_the_geofence_keeps_a_correction_inside_the_volume_and_never_the_base():
+    """Against a coordinate-by-coordinate reading of its rule on 4,000 random draws: a corrected
+    setpoint inside the shrunk volume is kept; one beyond it is brought back to its face, or to
+    the base setpoint where that lies further out still."""
+    from formation_env.actions import geofenced
+    from formation_env.world import Bounds
+
+    bounds, margin = Bounds(), 0.3
+    rng = np.random.default_rng(11)
+    position = rng.uniform([-5.5, -6.5], [17.5, 6.5], (4000, 2))
+    setpoint, base = rng.uniform(-2.0, 2.0, (2, 4000, 2))
+    got = geofenced(setpoint, base, position, bounds, margin)
+    faces = bounds.as_array()[:2]
+    for k in range(4000):
+        for axis in range(2):
+            lo, hi = faces[axis, 0] + margin, faces[axis, 1] - margin
+            p, want, b = position[k, axis], position[k, axis] + setpoint[k, axis], position[k, axis] + base[k, axis]
+            if want < lo:
+                want = min(lo, max(want, b))  # up to the face, or as far out as the base goes
+            elif want > hi:
+                want = max(hi, min(want, b))
+            assert got[k, axis] == pytest.approx(want - p, abs=1e-12)
+    inside = bounds.contains(np.c_[position + got, np.full(4000, 1.0)], margin)
+    base_inside = bounds.contains(np.c_[position + base, np.full(4000, 1.0)], margin)
+    assert np.all(inside | ~base_inside) and 0 < inside.sum() < 4000  # both cases drawn
+
+
+def test_the_residual_action_applies_the_geofence_from_where_the_quadrotor_is():
+    """0.2 m inside the -y face, a correction of 0.4 m towards it with a base of 0.1 m along
+    it: with a 0.3 m geofence the setpoint stops at the base (which is already beyond 0.3 m);
+    with none, or at the volume's centre, the correction is flown."""
+    from formation_env.actions import APFResidualAction, ResidualCache
+    from formation_env.scenarios import make_config
+
+    cache = ResidualCache(
+        np.array([[[0.0, -0.1, 0.0]]]), np.ones((1, 1), bool), np.zeros((1, 1, 1, 2)), np.zeros((1, 1, 1)),
+        np.zeros((1, 1, 1), bool), np.zeros((1, 1, 0, 2)),
+    )  # fmt: skip
+    near_face, centre = np.array([[[0.0, -5.8]]]), np.array([[[6.0, 0.0]]])
+    out = {}
+    for fence, where in ((None, near_face), (0.3, centre), (0.3, near_face), (0.05, near_face)):
+        cfg = make_config("paper_obstacle", action_type="apf_residual", residual_geofence=fence)
+        push = np.array([[[0.0, -0.4 / cfg.residual_range[0], 0.0]]])
+        scale = np.array([*cfg.position_range[:1] * 2, cfg.position_range[1]])
+        out[fence, where[0, 0, 1]] = APFResidualAction().kernel_actions(push, cache, cfg, where)[0] * scale
+    np.testing.assert_allclose(out[None, -5.8], [0.0, -0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out[0.3, 0.0], [0.0, -0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out[0.3, -5.8], [0.0, -0.1, 0.0], atol=1e-12)  # the base, already beyond
+    np.testing.assert_allclose(out[0.05, -5.8], [0.0, -0.15, 0.0], atol=1e-12)  # to 0.05 m from the face
