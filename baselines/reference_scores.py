@@ -10,8 +10,10 @@ of wind speed and sensing noise.
     python -m baselines.reference_scores --sections swarms --swarm-episodes 16
     python -m baselines.reference_scores --table-only --readme README.md
 
-Writes ``OUT.json`` (every metric: mean, 95% interval, n; per section, scenario and policy) and
-``OUT.md`` (the tables), with the commit and the command of each section. ``--sections`` picks
+Writes ``OUT.json`` (every metric: mean, 95% interval, n; per section, scenario and policy; and,
+for the suite, the families and the agents, the shipped policy on the episodes where both classical
+baselines fail, ``where_baselines_fail``) and ``OUT.md`` (the tables), with the commit and the
+command of each section. ``--sections`` picks
 what is computed (``suite``, ``families``, ``agents``, ``robustness``, ``swarms``); the others are kept from an existing
 ``OUT.json``. ``--readme`` makes a README's suite table from the suite's scores too (``--table-only``:
 from ``OUT.json``, running nothing). Episodes use the evaluation seeds (``EVAL_SEED_BASE`` = 10,000 on); the baselines
@@ -25,15 +27,16 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from baselines import cli
-from baselines.evaluate import LABELS, evaluate, json_safe
+from baselines.evaluate import LABELS, evaluate, json_safe, summarize
 from baselines.sb3_policy import load_meta
 from baselines.train_sb3 import git_commit
+from formation_env.core import METRICS
 from formation_env.scenarios import EVAL_SEED_BASE, SUITE, SWARMS, make_config
 from formation_env.scenarios.airframes import LIGHT_WIND, STRONG_WIND
 from formation_env.scenarios.families import AGENT_SWEEP, FAMILIES
@@ -68,6 +71,7 @@ GENERAL_METRICS = (
     "agents_collided",
     "obstacle_collisions",
     "inter_agent_collisions",
+    "crashes",
     "min_obstacle_clearance",
     "near_margin",
     "formation_rmse",
@@ -192,16 +196,83 @@ def policy_label(p: str) -> str:
 
 
 def compute(
-    policies: Sequence[str], scenarios: Sequence[str], episodes: int, progress: bool = False, with_cost: bool = False
+    policies: Sequence[str],
+    scenarios: Sequence[str],
+    episodes: int,
+    progress: bool = False,
+    with_cost: bool = False,
+    paired: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Each policy on each scenario: its summary (with ``with_cost``, also its ``cost`` per agent step)."""
+    """Each policy on each scenario: its summary (with ``with_cost``, also its ``cost`` per agent step).
+
+    ``paired``: a dict to which each scenario's :func:`where_baselines_fail` record is added, where
+    both classical baselines and the shipped policy are among ``policies``."""
     results: dict[str, Any] = {}
     for scen in scenarios:
         results[scen] = {}
+        successes: dict[str, list[float]] = {}
+        collided: dict[str, list[float]] = {}
         for pol in policies:
             r = evaluate(pol, scen, episodes, EVAL_SEED_BASE, progress=progress)
             results[scen][pol] = {**r["summary"], "cost": r["cost"]} if with_cost else r["summary"]
+            # Kept for the scenario only: every policy flies the same seeds, in order, so they pair up.
+            successes[pol] = [e["success"] for e in r["episodes"]]
+            collided[pol] = [e["agents_collided"] for e in r["episodes"]]
+        if paired is not None and (record := where_baselines_fail(successes, collided)) is not None:
+            paired[scen] = record
     return results
+
+
+def where_baselines_fail(
+    successes_by_policy: Mapping[str, Sequence[float]],
+    collided_by_policy: Mapping[str, Sequence[float]],
+    model: str = SHIPPED_MODEL,
+) -> dict[str, Any] | None:
+    """``model`` on the episodes where neither classical baseline reaches the goal, from each
+    policy's per-episode success and agents collided on the same seeds, in the same order.
+
+    The record: ``episodes``, how many such episodes there are; ``model_fails_where_a_baseline_succeeds``,
+    the episodes ``model`` fails where at least one baseline reaches the goal; and, where there is
+    at least one such episode, ``model``'s ``success`` (Wilson interval) and ``agents_collided``
+    (Student t) on them and ``baselines_success``, 0 of ``episodes`` by construction (its Wilson
+    interval), as :func:`baselines.evaluate.summarize` gives them. None where ``model`` or a
+    baseline is missing."""
+    if not all(p in successes_by_policy and p in collided_by_policy for p in (*BASELINES, model)):
+        return None
+    lengths = {len(successes_by_policy[p]) for p in (*BASELINES, model)} | {len(collided_by_policy[model])}
+    if len(lengths) != 1:
+        raise ValueError(f"the policies' episodes do not pair up: {sorted(lengths)} episodes")
+    succeeded = {p: np.asarray(successes_by_policy[p], dtype=bool) for p in (*BASELINES, model)}
+    both_fail = ~np.any([succeeded[b] for b in BASELINES], axis=0)
+    record: dict[str, Any] = {
+        "episodes": int(both_fail.sum()),
+        "model_fails_where_a_baseline_succeeds": int((~succeeded[model] & ~both_fail).sum()),
+    }
+    if record["episodes"] == 0:  # no interval of no episodes
+        return record
+    collided = np.asarray(collided_by_policy[model], dtype=np.float64)
+    success, agents_collided = _success_and_collided(succeeded[model][both_fail], collided[both_fail])
+    baselines_success, _ = _success_and_collided(np.zeros(record["episodes"]), np.zeros(record["episodes"]))
+    return {**record, "success": success, "agents_collided": agents_collided, "baselines_success": baselines_success}
+
+
+def _success_and_collided(success: np.ndarray, collided: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
+    """:func:`baselines.evaluate.summarize`'s success and agents collided of these episodes, so that
+    the intervals are the tables' own (it needs every metric: the others are left undefined)."""
+    blank = dict.fromkeys(METRICS, float("nan"))
+    summary = summarize([{**blank, "success": s, "agents_collided": c} for s, c in zip(success, collided)])
+    return summary["success"], summary["agents_collided"]
+
+
+def strictly_better_where_baselines_fail(records: dict[str, Any]) -> list[str]:
+    """The scenarios of ``records`` (scenario -> :func:`where_baselines_fail` record) where the
+    model's success on the episodes both baselines fail has its 95% interval wholly above the
+    baselines' there (0 of the same episodes)."""
+    return [
+        scen
+        for scen, rec in records.items()
+        if rec["episodes"] > 0 and rec["success"]["low"] > rec["baselines_success"]["high"]
+    ]
 
 
 def _cell(s: dict[str, float], metric: str) -> str:
@@ -231,6 +302,7 @@ def markdown(data: dict[str, Any]) -> str:
         "Policies: " + "; ".join(f"**{policy_label(p)}** (`{p}`)" for p in data["policies"]) + ".",
     ]
     lines += _where_it_loses(every_loss(data["results"]))
+    lines += where_baselines_fail_markdown(data.get("where_baselines_fail"))
     for scen, by_policy in data["results"].items():
         lines += [
             f"## {scen}",
@@ -279,8 +351,9 @@ def every_loss(results: dict[str, Any], model: str = SHIPPED_MODEL, means: bool 
 
 
 def general_markdown(section: dict[str, Any], title: str) -> list[str]:
-    """One table for a generalisation section: a row per scenario and policy, and the list of
-    the scenarios where the shipped policy clearly loses."""
+    """One table for a generalisation section: a row per scenario and policy, the list of the
+    scenarios where the shipped policy clearly loses and, where the section has them, its
+    records where both classical baselines fail."""
     n = section["episodes"]
     lines = [
         f"## {title}",
@@ -305,6 +378,7 @@ def general_markdown(section: dict[str, Any], title: str) -> list[str]:
         + ("; ".join(f"{scen}: {why}" for scen, why in behind) if behind else "nowhere")
         + ".",
         "",
+        *where_baselines_fail_markdown(section.get("where_baselines_fail")),
     ]
     return lines
 
@@ -478,6 +552,52 @@ def _where_it_loses(lost: list[tuple[str, str]]) -> list[str]:
     ]
 
 
+def where_baselines_fail_markdown(records: dict[str, Any] | None) -> list[str]:
+    """The paragraph, table and verdict of a section's :func:`where_baselines_fail` records
+    (scenario -> record); nothing for a section without them (scores made before they were)."""
+    if not records:
+        return []
+    name = policy_label(SHIPPED_MODEL)
+    neither = " nor ".join(f"**{policy_label(b)}**" for b in BASELINES)
+    lines = [
+        f"**Where both classical baselines fail.** Every policy flies the same seeds, so the episodes where "
+        f"neither {neither} reaches the goal can be picked out, and {name}'s success on exactly those set "
+        "against theirs, 0 of them by construction (95% intervals: Wilson for the success, Student t for "
+        'agents collided; a scenario where the two never fail together has "-"). The last column counts the '
+        "other side: the episodes it fails where a baseline reaches the goal.",
+        "",
+        f"| scenario | episodes both fail | {name}'s success there | the baselines' success there | {name}'s "
+        "agents collided there | episodes it fails where a baseline succeeds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for scen, rec in records.items():
+        if rec["episodes"] > 0:
+            there = [
+                _success_interval(rec["success"]),
+                f"[0, {rec['baselines_success']['high']:.3f}]",
+                _cell(rec["agents_collided"], "agents_collided"),
+            ]
+        else:
+            there = ["-", "-", "-"]
+        cells = [scen, str(rec["episodes"]), *there, str(rec["model_fails_where_a_baseline_succeeds"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    better = strictly_better_where_baselines_fail(records)
+    return lines + [
+        "",
+        f"Scenarios where {name} is strictly better on the episodes both classical baselines fail (its success "
+        "interval there wholly above theirs): "
+        + (", ".join(f"**{scen}**" for scen in better) if better else "nowhere")
+        + ".",
+        "",
+    ]
+
+
+def _success_interval(s: dict[str, float]) -> str:
+    """A success rate and its interval to three decimals: with few episodes the bounds that decide
+    the verdict can be within 0.01 of each other (8 of 64 against 0 of 64: 0.065 and 0.057)."""
+    return f"{s['mean']:.3f} [{s['low']:.3f}, {s['high']:.3f}]"
+
+
 def trained_on(model: str) -> str:
     """What a saved model was trained on, from its JSON: its scenario and the formations trained
     beside it (``--mix``), each with its number of quadrotors."""
@@ -525,6 +645,7 @@ RESIDUAL_SETTINGS = (
     "residual_neighbor_horizon",
     "residual_base_obstacles",
     "residual_margin",
+    "residual_geofence",
 )
 
 
@@ -673,13 +794,17 @@ def _main(argv: Sequence[str] | None = None) -> int:
             data = json.load(f)
     commit = git_commit()
     if "suite" in args.sections:
+        paired: dict[str, Any] = {}
+        results = compute(policies, scenarios, args.episodes, not args.no_progress, paired=paired)
+        # Set even when empty (the policies lack a baseline or the shipped one): an older run's stays otherwise.
         data.update(
             episodes=args.episodes,
             policies=policies,
             scenarios=scenarios,
             command=command,
             commit=commit,
-            results=compute(policies, scenarios, args.episodes, not args.no_progress),
+            results=results,
+            where_baselines_fail=paired,
         )
     elif "results" not in data:
         ap.error(f"--sections without suite needs the suite's scores in {args.out}.json")
@@ -687,13 +812,15 @@ def _main(argv: Sequence[str] | None = None) -> int:
     shipped_training = trained_on(SHIPPED_MODEL)
     for key, scens in (("families", FAMILIES), ("agents", AGENT_SWEEP)):
         if key in args.sections:
+            paired = {}
             data[key] = {
                 "episodes": args.family_episodes,
                 "policies": general,
                 "scenarios": list(scens),
                 "command": command,
                 "commit": commit,
-                "results": compute(general, scens, args.family_episodes, not args.no_progress),
+                "results": compute(general, scens, args.family_episodes, not args.no_progress, paired=paired),
+                "where_baselines_fail": paired,
             }
             data[key]["note"] = section_note(key, SHIPPED_MODEL)
     if "robustness" in args.sections:

@@ -1,12 +1,14 @@
 """The generalisation sections of the reference scores: the share of flight time within the APF's
 margin against the trajectories and the core's own least clearance, the rule that names where a
-policy loses, and published cells of the new sections re-run to the bit."""
+policy loses, the shipped policy on the episodes where both classical baselines fail, and
+published cells of the new sections re-run to the bit."""
 
 import json
 import os
 
 import numpy as np
 import pytest
+from scipy import stats
 
 import formation_env
 from baselines import APFPDPolicy, PDPolicy
@@ -82,6 +84,86 @@ def test_published_generalisation_cells_reproduce(section, scen, pol):
             assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (m, k)
 
 
+def test_where_both_baselines_fail_pairs_the_episodes_by_seed():
+    m = refs.SHIPPED_MODEL
+    successes = {
+        "apf": [1, 0, 0, 1, 0, 0, 0, 1],
+        "apf_los": [0, 0, 1, 1, 0, 0, 0, 0],
+        m: [1, 1, 0, 0, 1, 0, 1, 0],
+    }
+    collided = {"apf": [0] * 8, "apf_los": [0] * 8, m: [0, 2, 1, 3, 0, 1, 0, 2]}
+    rec = refs.where_baselines_fail(successes, collided, m)
+    # Both fail on episodes 1, 4, 5 and 6; the model reaches the goal on 1, 4 and 6, and fails
+    # on 2, 3 and 7, where a baseline reaches it.
+    assert rec["episodes"] == 4 and rec["model_fails_where_a_baseline_succeeds"] == 3
+    wilson = stats.binomtest(3, 4).proportion_ci(confidence_level=0.95, method="wilson")
+    assert rec["success"] == pytest.approx({"mean": 0.75, "low": wilson.low, "high": wilson.high, "n": 4})
+    # 0 of 4: the lower bound is 0 and the upper one z^2 / (n + z^2).
+    z2 = stats.norm.ppf(0.975) ** 2
+    assert rec["baselines_success"] == pytest.approx({"mean": 0.0, "low": 0.0, "high": z2 / (4 + z2), "n": 4})
+    there = np.array([2.0, 0.0, 1.0, 0.0])
+    low, high = stats.t.interval(0.95, len(there) - 1, loc=there.mean(), scale=stats.sem(there))
+    assert rec["agents_collided"] == pytest.approx({"mean": 0.75, "low": low, "high": high, "n": 4})
+    # Never failing together: a count, no interval; a policy missing: no record; unpaired: refused.
+    apart = {**successes, "apf_los": [1 - s for s in successes["apf"]]}
+    assert refs.where_baselines_fail(apart, collided, m) == {
+        "episodes": 0,
+        "model_fails_where_a_baseline_succeeds": 4,
+    }
+    assert refs.where_baselines_fail({"apf": [0], m: [1]}, {"apf": [0], m: [0]}, m) is None
+    with pytest.raises(ValueError, match="do not pair up"):
+        refs.where_baselines_fail({**successes, m: [1]}, collided, m)
+
+
+def _where_fail(episodes, success, low, high, baselines_high, fails=0):
+    """A where_baselines_fail record with these bounds (agents collided: none)."""
+    return {
+        "episodes": episodes,
+        "model_fails_where_a_baseline_succeeds": fails,
+        "success": {"mean": success, "low": low, "high": high, "n": episodes},
+        "agents_collided": {"mean": 0.0, "low": 0.0, "high": 0.0, "n": episodes},
+        "baselines_success": {"mean": 0.0, "low": 0.0, "high": baselines_high, "n": episodes},
+    }
+
+
+WHERE_FAIL = {
+    "apart": _where_fail(31, 18 / 31, 0.408, 0.736, 0.110, fails=2),
+    "overlapping": _where_fail(20, 0.1, 0.028, 0.301, 0.161),
+    "never_together": {"episodes": 0, "model_fails_where_a_baseline_succeeds": 5},
+}
+
+
+def test_strictly_better_where_both_fail_is_its_interval_wholly_above_theirs():
+    assert refs.strictly_better_where_baselines_fail(WHERE_FAIL) == ["apart"]
+    lines = refs.where_baselines_fail_markdown(WHERE_FAIL)
+    verdict = next(line for line in lines if line.startswith("Scenarios where"))
+    assert verdict.endswith("(its success interval there wholly above theirs): **apart**.")
+    assert "| apart | 31 | 0.581 [0.408, 0.736] | [0, 0.110] | 0.00 [0.00, 0.00] | 2 |" in lines
+    assert "| never_together | 0 | - | - | - | 5 |" in lines
+    without = {k: v for k, v in WHERE_FAIL.items() if k != "apart"}
+    verdict = next(line for line in refs.where_baselines_fail_markdown(without) if line.startswith("Scenarios where"))
+    assert verdict.endswith("wholly above theirs): nowhere.")
+
+
+def test_the_sections_show_where_both_baselines_fail_only_when_recorded():
+    m = refs.SHIPPED_MODEL
+    zero = {k: {"mean": 0.0, "low": 0.0, "high": 0.0} for k in refs.TABLE_METRICS}
+    row = {**zero, **_summary(0.5, 0.4, 0.6, 0.1, 0.0, 0.2)}
+    results = {scen: {pol: row for pol in ("apf", "apf_los", m)} for scen in WHERE_FAIL}
+    suite = {"episodes": 10, "command": "cmd", "commit": "abc", "policies": ["apf", "apf_los", m], "results": results}
+    title = "**Where both classical baselines fail.**"
+    # Scores made before the records: the tables as they were.
+    assert title not in refs.markdown(suite)
+    assert title not in "\n".join(refs.general_markdown(suite, "Held-out layout families"))
+    text = refs.markdown({**suite, "where_baselines_fail": WHERE_FAIL})
+    assert text.count(title) == 1 and "| apart | 31 |" in text
+    # After the verdicts on the whole scenario, before the first scenario's own table.
+    assert text.index("clearly loses to the better") < text.index(title) < text.index("## apart")
+    section = refs.general_markdown({**suite, "where_baselines_fail": WHERE_FAIL}, "Held-out layout families")
+    starts = [i for i, line in enumerate(section) if line.startswith((title, "Behind it on the means only"))]
+    assert len(starts) == 2 and section[starts[1]].startswith(title)  # after the verdicts on the means
+
+
 def test_cost_per_agent_step_counts_every_step_of_the_batch():
     cfg = formation_env.make_config("paper_obstacle", episode_seconds=3.0)
     cost: dict[str, float] = {}
@@ -111,6 +193,23 @@ def test_published_swarm_cell_reproduces_and_shows_its_cost():
             assert (a is None and not np.isfinite(b)) or a == pytest.approx(b, rel=1e-12, abs=1e-12), (m, k)
     table = "\n".join(refs.swarm_markdown(sec))
     assert "| swarm_256_forest | APF + PD, line of sight |" in table and "core step (us / agent step)" in table
+
+
+@pytest.mark.skipif(not os.path.exists(PUBLISHED), reason="no scores yet")
+def test_published_where_baselines_fail_record_reproduces(monkeypatch, shipped_model, assert_cell_reproduces):
+    with open(PUBLISHED) as f:
+        ref = json.load(f)
+    sec, scen = ref.get("families", {}), "u_facing"
+    if scen not in sec.get("where_baselines_fail", {}):
+        pytest.skip("the published families section has no where_baselines_fail record (made before it was)")
+    monkeypatch.chdir(ROOT)  # the record pairs the policies by their names in the scores
+    paired: dict = {}
+    refs.compute(refs.HELD_OUT_POLICIES, [scen], sec["episodes"], paired=paired)
+    published, got = sec["where_baselines_fail"][scen], paired[scen]
+    for count in ("episodes", "model_fails_where_a_baseline_succeeds"):
+        assert published[count] == got[count], count
+    summaries = {k: v for k, v in published.items() if isinstance(v, dict)}
+    assert_cell_reproduces(summaries, got, learned=True, where=(scen,))
 
 
 def test_the_notes_name_every_formation_a_model_trained_on(tmp_path, shipped_model, copy_model):
@@ -170,10 +269,10 @@ def test_the_suite_section_says_where_the_shipped_policy_clearly_loses():
 
 
 def test_the_robustness_note_names_the_settings_each_model_flies(tmp_path, shipped_model):
-    # From the model JSON: the shipped model trained with every setting it flies; a value set
-    # after training (run_time_settings) is marked as such.
+    # From the model JSON: the shipped model trained with every setting it flies but its
+    # geofence; a value set after training (run_time_settings) is marked as such.
     assert refs.flown_with(shipped_model).endswith(
-        "`residual_base_obstacles` 4, `residual_margin` 0.12, all as it was trained"
+        "`residual_base_obstacles` 4, `residual_margin` 0.12, `residual_geofence` 0.3 (set after training)"
     )
     assert "`residual_clearance` 0.15" in refs.flown_with(shipped_model)
     randomised = os.path.join(os.path.dirname(shipped_model), os.path.basename(refs.RANDOMISED_MODEL))
