@@ -365,10 +365,12 @@ def general_markdown(section: dict[str, Any], title: str) -> list[str]:
         "| scenario | policy | " + " | ".join(LABELS[m] for m in GENERAL_METRICS) + " |",
         "|---|---|" + "---|" * len(GENERAL_METRICS),
     ]
+    trained = set(section.get("trained", ()))  # the rows the shipped policy saw in training are marked
     for scen, by_policy in section["results"].items():
+        name = f"{scen} (in its training)" if scen in trained else scen
         for pol, s in by_policy.items():
             cells = " | ".join(_cell(s[m], m) if m in s else "-" for m in GENERAL_METRICS)
-            lines.append(f"| {scen} | {policy_label(pol)} | {cells} |")
+            lines.append(f"| {name} | {policy_label(pol)} | {cells} |")
     lost = every_loss(section["results"])
     behind = every_loss(section["results"], means=True)
     behind = [b for b in behind if b not in lost]
@@ -821,6 +823,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
                 "commit": commit,
                 "results": compute(general, scens, args.family_episodes, not args.no_progress, paired=paired),
                 "where_baselines_fail": paired,
+                "trained": [scen for scen in scens if scen in trained_formations(SHIPPED_MODEL)],
             }
             data[key]["note"] = section_note(key, SHIPPED_MODEL)
     if "robustness" in args.sections:

@@ -164,6 +164,18 @@ def test_the_sections_show_where_both_baselines_fail_only_when_recorded():
     assert len(starts) == 2 and section[starts[1]].startswith(title)  # after the verdicts on the means
 
 
+def test_the_rows_of_a_scenario_the_shipped_policy_trained_on_are_marked():
+    m = refs.SHIPPED_MODEL
+    zero = {k: {"mean": 0.0, "low": 0.0, "high": 0.0} for k in refs.GENERAL_METRICS}
+    results = {scen: {pol: zero for pol in ("apf", "apf_los", m)} for scen in ("walls", "funnel")}
+    section = {"episodes": 4, "command": "cmd", "commit": "abc", "results": results, "trained": ["funnel"]}
+    rows = [line.split(" | ")[0] for line in refs.general_markdown(section, "Held-out layout families")]
+    assert rows.count("| funnel (in its training)") == 3 and rows.count("| walls") == 3
+    assert "| funnel" not in rows  # every row of it marked
+    del section["trained"]  # scores made before the mark: the rows as they were
+    assert [r.split(" | ")[0] for r in refs.general_markdown(section, "t")].count("| funnel") == 3
+
+
 def test_cost_per_agent_step_counts_every_step_of_the_batch():
     cfg = formation_env.make_config("paper_obstacle", episode_seconds=3.0)
     cost: dict[str, float] = {}
