@@ -50,6 +50,7 @@ class ActionType:
     default_ctrl_dt: float = 0.1  # s, the agent step when ctrl_dt is not given
     observes_guidance: bool = False  # the observation ends with the guidance entries
     rotor_level: bool = False  # commands rotors: for rotor-level airframes only
+    reads_position: bool = False  # kernel_actions is given where the quadrotors are (``position``)
 
     def command(self, config: Any) -> Command:
         """The kernel's command mode, scale and offset."""
@@ -65,10 +66,11 @@ class ActionType:
         nothing, as :meth:`formation_env.core.FormationCore.observe`)."""
 
     def kernel_actions(
-        self, actions: NDArray[np.float64], cache: Any, config: Any, position: NDArray[np.float64]
+        self, actions: NDArray[np.float64], cache: Any, config: Any, position: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
         """The checked actions (B, N, A), C-contiguous, as the kernel's per-agent inputs (B N, A');
-        ``position`` (B, N, 2) is where the quadrotors are, in the plane."""
+        ``position`` (B, N, 2), where the quadrotors are in the plane, is given to the action types
+        that read it (``reads_position``) and to no other, so that one written without it still flies."""
         b, n = actions.shape[:2]
         return actions.reshape(b * n, -1)
 
@@ -255,6 +257,7 @@ class APFResidualAction(ActionType):
     name = "apf_residual"
     dim = 3
     observes_guidance = True
+    reads_position = True  # residual_geofence measures from where the quadrotor is
 
     def command(self, config: Any) -> Command:
         return Command(POSITION, _position_scale(config), np.zeros(4))
@@ -285,7 +288,11 @@ class APFResidualAction(ActionType):
             cache.store(envs, base, acts, reps, velocity)
 
     def kernel_actions(
-        self, actions: NDArray[np.float64], cache: ResidualCache, config: Any, position: NDArray[np.float64]
+        self,
+        actions: NDArray[np.float64],
+        cache: ResidualCache,
+        config: Any,
+        position: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """The base setpoint from the observation the agents just had, corrected where the gate
         is open, and kept to the APF's own admissibility with ``residual_safety`` (and to
@@ -301,6 +308,8 @@ class APFResidualAction(ActionType):
             if config.residual_neighbor_horizon:  # a setpoint line does not stop a quadrotor closing fast
                 setpoint[cache.closing(reps[1], config.residual_neighbor_horizon), :2] = 0.0
         if config.residual_geofence is not None:
+            if position is None:
+                raise ValueError("residual_geofence needs the quadrotors' positions (B, N, 2); got position=None")
             setpoint[..., :2] = geofenced(
                 setpoint[..., :2], cache.base[..., :2], position, config.bounds, config.residual_geofence
             )

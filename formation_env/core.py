@@ -489,7 +489,8 @@ class FormationCore:
         if not (self._all_reset and step_inputs_ok(actions, self.steps, self.max_steps)):
             V.step_actions(actions, shape, self.rngs, self.steps, self.max_steps)
             self._all_reset = True
-        kernel_actions = self.action.kernel_actions(actions, self._action_cache, c, self.state[..., X : Y + 1])
+        where = {"position": self.state[..., X : Y + 1]} if self.action.reads_position else {}
+        kernel_actions = self.action.kernel_actions(actions, self._action_cache, c, **where)
         before = None
         if self._sensing is not None:  # the actions given action_latency steps (and action_substeps) ago
             before, kernel_actions = self._sensing.act(kernel_actions)

@@ -290,3 +290,5 @@ def test_the_residual_action_applies_the_geofence_from_where_the_quadrotor_is():
     np.testing.assert_allclose(out[0.3, 0.0], [0.0, -0.5, 0.0], atol=1e-12)
     np.testing.assert_allclose(out[0.3, -5.8], [0.0, -0.1, 0.0], atol=1e-12)  # the base, already beyond
     np.testing.assert_allclose(out[0.05, -5.8], [0.0, -0.15, 0.0], atol=1e-12)  # to 0.05 m from the face
+    with pytest.raises(ValueError, match=r"residual_geofence needs the quadrotors' positions"):
+        APFResidualAction().kernel_actions(push, cache, cfg)  # a fence with nothing to measure from
