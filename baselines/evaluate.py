@@ -151,25 +151,28 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     clearance with no obstacle, is infinite and left out). The core's metrics, then those of
     :data:`EPISODE_METRICS` that every episode has.
     """
-    out: dict[str, dict[str, float]] = {}
     extra = tuple(m for m in EPISODE_METRICS if episodes and all(m in e for e in episodes))
-    for m in METRICS + extra:
-        vals = np.array([e[m] for e in episodes], dtype=np.float64)
-        fin = vals[np.isfinite(vals)]
-        n = len(fin)
-        if m in RATE_METRICS:
-            k, n_all = int(round(fin.sum())), len(vals)
-            ci = stats.binomtest(k, n_all).proportion_ci(confidence_level=0.95, method="wilson")
-            low = 0.0 if k == 0 else max(0.0, float(ci.low))
-            high = 1.0 if k == n_all else min(1.0, float(ci.high))
-            out[m] = {"mean": k / n_all, "low": low, "high": high, "n": n_all}
-        elif n == 0:
-            out[m] = {"mean": float("nan"), "low": float("nan"), "high": float("nan"), "n": 0}
-        else:
-            mean = float(fin.mean())
-            half = float(stats.t.ppf(0.975, n - 1)) * float(fin.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
-            out[m] = {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
-    return out
+    return {m: interval([e[m] for e in episodes], rate=m in RATE_METRICS) for m in METRICS + extra}
+
+
+def interval(values: Any, rate: bool = False) -> dict[str, float]:
+    """Mean and 95% interval of one metric's per-episode ``values``, as :func:`summarize` gives
+    them: for a ``rate`` (0 or 1 an episode), the Wilson score interval over every episode; else
+    the Student t interval of the mean over the finite values."""
+    vals = np.asarray(values, dtype=np.float64)
+    fin = vals[np.isfinite(vals)]
+    n = len(fin)
+    if rate:
+        k, n_all = int(round(fin.sum())), len(vals)
+        ci = stats.binomtest(k, n_all).proportion_ci(confidence_level=0.95, method="wilson")
+        low = 0.0 if k == 0 else max(0.0, float(ci.low))
+        high = 1.0 if k == n_all else min(1.0, float(ci.high))
+        return {"mean": k / n_all, "low": low, "high": high, "n": n_all}
+    if n == 0:
+        return {"mean": float("nan"), "low": float("nan"), "high": float("nan"), "n": 0}
+    mean = float(fin.mean())
+    half = float(stats.t.ppf(0.975, n - 1)) * float(fin.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+    return {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
 
 
 def per_agent_step(cost: dict[str, float]) -> dict[str, float]:

@@ -33,10 +33,9 @@ from typing import Any
 import numpy as np
 
 from baselines import cli
-from baselines.evaluate import LABELS, evaluate, json_safe, summarize
+from baselines.evaluate import LABELS, evaluate, interval, json_safe
 from baselines.sb3_policy import load_meta
 from baselines.train_sb3 import git_commit
-from formation_env.core import METRICS
 from formation_env.scenarios import EVAL_SEED_BASE, SUITE, SWARMS, make_config
 from formation_env.scenarios.airframes import LIGHT_WIND, STRONG_WIND
 from formation_env.scenarios.families import AGENT_SWEEP, FAMILIES
@@ -235,7 +234,7 @@ def where_baselines_fail(
     the episodes ``model`` fails where at least one baseline reaches the goal; and, where there is
     at least one such episode, ``model``'s ``success`` (Wilson interval) and ``agents_collided``
     (Student t) on them and ``baselines_success``, 0 of ``episodes`` by construction (its Wilson
-    interval), as :func:`baselines.evaluate.summarize` gives them. None where ``model`` or a
+    interval), as :func:`baselines.evaluate.interval` gives them. None where ``model`` or a
     baseline is missing."""
     if not all(p in successes_by_policy and p in collided_by_policy for p in (*BASELINES, model)):
         return None
@@ -251,17 +250,12 @@ def where_baselines_fail(
     if record["episodes"] == 0:  # no interval of no episodes
         return record
     collided = np.asarray(collided_by_policy[model], dtype=np.float64)
-    success, agents_collided = _success_and_collided(succeeded[model][both_fail], collided[both_fail])
-    baselines_success, _ = _success_and_collided(np.zeros(record["episodes"]), np.zeros(record["episodes"]))
-    return {**record, "success": success, "agents_collided": agents_collided, "baselines_success": baselines_success}
-
-
-def _success_and_collided(success: np.ndarray, collided: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
-    """:func:`baselines.evaluate.summarize`'s success and agents collided of these episodes, so that
-    the intervals are the tables' own (it needs every metric: the others are left undefined)."""
-    blank = dict.fromkeys(METRICS, float("nan"))
-    summary = summarize([{**blank, "success": s, "agents_collided": c} for s, c in zip(success, collided)])
-    return summary["success"], summary["agents_collided"]
+    return {
+        **record,
+        "success": interval(succeeded[model][both_fail], rate=True),
+        "agents_collided": interval(collided[both_fail]),
+        "baselines_success": interval(np.zeros(record["episodes"]), rate=True),
+    }
 
 
 def strictly_better_where_baselines_fail(records: dict[str, Any]) -> list[str]:
@@ -811,7 +805,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     elif "results" not in data:
         ap.error(f"--sections without suite needs the suite's scores in {args.out}.json")
     general = [p for p in policies if p in HELD_OUT_POLICIES]
-    shipped_training = trained_on(SHIPPED_MODEL)
+    shipped_training, shipped_formations = trained_on(SHIPPED_MODEL), trained_formations(SHIPPED_MODEL)
     for key, scens in (("families", FAMILIES), ("agents", AGENT_SWEEP)):
         if key in args.sections:
             paired = {}
@@ -823,7 +817,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
                 "commit": commit,
                 "results": compute(general, scens, args.family_episodes, not args.no_progress, paired=paired),
                 "where_baselines_fail": paired,
-                "trained": [scen for scen in scens if scen in trained_formations(SHIPPED_MODEL)],
+                "trained": [scen for scen in scens if scen in shipped_formations],
             }
             data[key]["note"] = section_note(key, SHIPPED_MODEL)
     if "robustness" in args.sections:
